@@ -1,0 +1,17 @@
+"""Dynamic-object MuJoCo scenes as LeRobot env types (paper Section 5, Appendix B)."""
+
+from lerobot_ahead.envs.configs import (
+    DynamicSceneEnvConfig,
+    DynBeamEnvConfig,
+    DynConveyorEnvConfig,
+    DynPolePushEnvConfig,
+    DynRollingBallEnvConfig,
+)
+
+__all__ = [
+    "DynamicSceneEnvConfig",
+    "DynBeamEnvConfig",
+    "DynConveyorEnvConfig",
+    "DynPolePushEnvConfig",
+    "DynRollingBallEnvConfig",
+]

@@ -1,0 +1,268 @@
+"""The gymnasium env shared by every dynamic scene: physics loop, latency, observation, rendering.
+
+Paper: Section 5 "Simulation" and Appendix B. One ``step`` is one 30 Hz control step:
+
+* **Action** (5,), float, robot base frame: absolute TCP target ``x, y, z`` [m], ``yaw`` [rad] (the
+  hand always points down; yaw is the heading of the TCP x axis, the fingers close across it), and a
+  gripper command in [0, 1] (0 open, 1 closed). Values outside the action box are clipped; NaN or
+  inf raises. The :class:`~lerobot_ahead.sim.controller.EndEffectorController` executes it within
+  the Panda's speed and acceleration limits.
+* **Latency**: the action computed from this step's observation takes effect ``latency_ms`` of
+  simulated time later (:mod:`lerobot_ahead.sim.latency`); the control step is split there.
+* **Observation**: ``pixels`` = ``{"front": (224, 224, 3) uint8}`` from the fixed third-person
+  camera and ``agent_pos`` (12,) float32 = TCP ``x, y, z, yaw``, gripper opening [m], seven joint
+  positions [rad]. LeRobot maps them to ``observation.images.front`` and ``observation.state``.
+* ``info["is_success"]`` follows the paper's criteria; the episode terminates on success or when
+  the object leaves the workspace, and is truncated by the TimeLimit of the gym registration.
+
+Privileged ground truth (object state, its future from the motion law, the true optical flow) is
+reachable only through :meth:`DynamicSceneEnv.privileged_state` and
+:meth:`DynamicSceneEnv.ground_truth_patch_flow`, never through the observation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from lerobot_ahead.envs.scene import DynamicScene
+from lerobot_ahead.sim.controller import EndEffectorController, GripperReference, yaw_of_rotation
+from lerobot_ahead.sim.latency import ActionLatencyQueue
+from lerobot_ahead.sim.motion_profile import Regime
+from lerobot_ahead.sim.panda import FINGER_JOINT_NAMES, JOINT_NAMES, PANDA_HOME_Q, TCP_SITE
+from lerobot_ahead.sim.scene_builder import CAMERA_NAME, KEY_LIGHT_NAME, SceneBuilder
+
+CONTROL_HZ = 30
+SUBSTEPS = 16  # physics at 480 Hz
+ACTION_LOW = np.array([0.15, -0.6, 0.0, -math.pi, 0.0], dtype=np.float32)
+ACTION_HIGH = np.array([0.85, 0.6, 0.6, math.pi, 1.0], dtype=np.float32)
+STATE_DIM = 12
+CAMERA_JITTER_POS_M = 0.01
+CAMERA_JITTER_ROT_RAD = math.radians(1.0)
+
+
+@dataclass(frozen=True)
+class PrivilegedState:
+    """Ground truth for experts, oracles and tests (never part of an observation)."""
+
+    time_s: float
+    object_position: np.ndarray  # (3,) world frame
+    object_velocity: np.ndarray  # (3,)
+    motion_direction: np.ndarray  # (3,) unit, xy plane
+    latency_s: float
+    tcp_position: np.ndarray  # (3,)
+    tcp_yaw: float
+    gripper_width_m: float
+
+
+class DynamicSceneEnv(gym.Env):
+    """A Panda, a fixed camera and one moving object (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
+
+    def __init__(
+        self,
+        scene: DynamicScene,
+        speed_cm_s: float | None = None,
+        regime: str = "constant",
+        latency_ms: float = 158.0,
+        image_size: int = 224,
+        render_mode: str = "rgb_array",
+        ground_truth_flow: bool = False,
+    ) -> None:
+        self.scene = scene
+        self.spec_scene = scene.spec
+        self.regime = Regime(regime)
+        self.speed_cm_s = speed_cm_s
+        self.latency_queue = ActionLatencyQueue(latency_ms / 1000.0)
+        self.image_size = image_size
+        self.render_mode = render_mode
+        self.task = scene.spec.task_description
+        self.task_description = scene.spec.task_description
+        builder = SceneBuilder(image_size=image_size)
+        scene.build(builder)
+        self.model = builder.build()
+        self.data = mujoco.MjData(self.model)
+        scene.bind(self.model)
+        self._nominal_cam_pos = self.model.cam_pos[self.model.camera(CAMERA_NAME).id].copy()
+        self._nominal_cam_quat = self.model.cam_quat[self.model.camera(CAMERA_NAME).id].copy()
+        self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self._arm_dof = np.array([self.model.joint(n).dofadr[0] for n in JOINT_NAMES])
+        self._finger_qpos = np.array([self.model.joint(n).qposadr[0] for n in FINGER_JOINT_NAMES])
+        self._arm_act = np.array([self.model.actuator(f"act_{n}").id for n in JOINT_NAMES])
+        self._arm_vel_act = np.array([self.model.actuator(f"act_vel_{n}").id for n in JOINT_NAMES])
+        self._finger_act = np.array([self.model.actuator(f"act_{n}").id for n in FINGER_JOINT_NAMES])
+        self._tcp_site = self.model.site(TCP_SITE).id
+        self.controller = EndEffectorController()
+        self.gripper = GripperReference()
+        self.control_dt = 1.0 / CONTROL_HZ
+        self.model.opt.timestep = self.control_dt / SUBSTEPS
+        self.action_space = gym.spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
+        self.observation_space = gym.spaces.Dict(
+            {
+                "pixels": gym.spaces.Dict(
+                    {"front": gym.spaces.Box(0, 255, (image_size, image_size, 3), dtype=np.uint8)}
+                ),
+                "agent_pos": gym.spaces.Box(-np.inf, np.inf, (STATE_DIM,), dtype=np.float32),
+            }
+        )
+        self._renderer: mujoco.Renderer | None = None
+        self._frame: np.ndarray | None = None
+        self._want_flow = ground_truth_flow
+        self._flow_capture: Any = None
+        self._patch_flow: np.ndarray | None = None
+        self.success_tracker: Any = None
+        self.episode_params: Any = None
+
+    # ----------------------------------------------------------------------------------- episode
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        mujoco.mj_resetData(self.model, self.data)
+        self._randomize_cell(rng)
+        lo, hi = self.spec_scene.nominal_speed_cm_s
+        speed_cm_s = float(rng.uniform(lo, hi)) if self.speed_cm_s is None else float(self.speed_cm_s)
+        self.episode_params = self.scene.sample_episode(rng, speed_cm_s / 100.0, self.regime)
+        self.data.qpos[self._arm_qpos] = PANDA_HOME_Q
+        self.data.qpos[self._finger_qpos] = self.gripper.limits.gripper_width_max_m / 2
+        self.scene.reset(self.model, self.data, self.episode_params)
+        self.data.ctrl[self._arm_act] = PANDA_HOME_Q
+        self.data.ctrl[self._arm_vel_act] = 0.0
+        self.data.ctrl[self._finger_act] = self.gripper.limits.gripper_width_max_m / 2
+        mujoco.mj_forward(self.model, self.data)
+        self.controller.reset(np.array(PANDA_HOME_Q))
+        self.gripper.reset()
+        tcp_position, tcp_rotation = self.controller.tcp_pose()
+        hold = np.array([*tcp_position, yaw_of_rotation(tcp_rotation), 0.0])
+        self.latency_queue.reset(hold)
+        self.success_tracker = self.scene.new_success_tracker(self.model)
+        self._flow_capture = None
+        return self._observation(), {"is_success": False, "speed_cm_s": speed_cm_s}
+
+    def _randomize_cell(self, rng: np.random.Generator) -> None:
+        """Appendix B: lighting direction and a small camera-relative pose jitter per episode."""
+        light = self.model.light(KEY_LIGHT_NAME).id
+        azimuth, elevation = rng.uniform(-math.pi, math.pi), rng.uniform(math.radians(45), math.radians(80))
+        self.model.light_dir[light] = [
+            math.cos(elevation) * math.cos(azimuth),
+            math.cos(elevation) * math.sin(azimuth),
+            -math.sin(elevation),
+        ]
+        cam = self.model.camera(CAMERA_NAME).id
+        self.model.cam_pos[cam] = self._nominal_cam_pos + rng.uniform(-1, 1, 3) * CAMERA_JITTER_POS_M
+        jitter = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(
+            jitter, rng.normal(size=3) + 1e-9, rng.uniform(-1, 1) * CAMERA_JITTER_ROT_RAD
+        )
+        quat = np.zeros(4)
+        mujoco.mju_mulQuat(quat, self._nominal_cam_quat, jitter)
+        self.model.cam_quat[cam] = quat
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (5,) or not np.all(np.isfinite(action)):
+            raise ValueError(
+                f"{self.spec_scene.env_type}: the action must be 5 finite numbers (x, y, z, yaw, gripper), "
+                f"got {action.tolist()}"
+            )
+        action = np.clip(action, ACTION_LOW, ACTION_HIGH)
+        start = self.data.time
+        self.latency_queue.push(start, action)
+        boundaries = [start, *self.latency_queue.switch_times_within(start, start + self.control_dt)]
+        boundaries.append(start + self.control_dt)
+        substep = 0
+        for seg_start, seg_end in zip(boundaries[:-1], boundaries[1:], strict=True):
+            command = self.latency_queue.command_at(seg_start)
+            n_sub = round((seg_end - start) / self.model.opt.timestep) - substep
+            if n_sub <= 0:
+                continue
+            q_from = self.controller.q_ref.copy()
+            q_to = self.controller.step(command[:3], float(command[3]), n_sub * self.model.opt.timestep)
+            self.data.ctrl[self._arm_vel_act] = self.controller.qd_ref
+            for k in range(1, n_sub + 1):
+                self.scene.drive(self.data, self.data.time)
+                self.data.ctrl[self._arm_act] = q_from + (q_to - q_from) * (k / n_sub)
+                finger = self.gripper.step(float(command[4]), self.model.opt.timestep)
+                self.data.ctrl[self._finger_act] = finger
+                mujoco.mj_step(self.model, self.data)
+                self.success_tracker.on_substep(self.data, self.data.time)
+            substep += n_sub
+        success = self.success_tracker.update(self.data, self.data.time, self.control_dt)
+        failed = self.success_tracker.failed or self.scene.out_of_workspace(self.data)
+        observation = self._observation()
+        info = {"is_success": bool(success)}
+        return observation, float(success), bool(success or failed), False, info
+
+    # ------------------------------------------------------------------------------- observation
+    def _observation(self) -> dict[str, Any]:
+        self._frame = self._render_frame()
+        return {"pixels": {"front": self._frame}, "agent_pos": self._agent_pos()}
+
+    def _agent_pos(self) -> np.ndarray:
+        tcp = self.data.site_xpos[self._tcp_site]
+        yaw = yaw_of_rotation(self.data.site_xmat[self._tcp_site].reshape(3, 3))
+        width = float(np.sum(self.data.qpos[self._finger_qpos]))
+        return np.concatenate([tcp, [yaw, width], self.data.qpos[self._arm_qpos]]).astype(np.float32)
+
+    def _render_frame(self) -> np.ndarray:
+        if self._renderer is None:  # created lazily: forked/async vector envs must not share a GL context
+            self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
+        if self._want_flow:
+            self._update_ground_truth_flow()
+        self._renderer.update_scene(self.data, camera=CAMERA_NAME)
+        return self._renderer.render().copy()
+
+    def _update_ground_truth_flow(self) -> None:
+        from lerobot_ahead.sim import ground_truth_flow as gtf
+
+        if self._flow_capture is None:
+            flow = np.zeros((self.image_size, self.image_size, 2), np.float32)
+        else:
+            flow = gtf.ground_truth_flow(self._flow_capture, self.model, self.data, CAMERA_NAME)
+        self._patch_flow = gtf.pool_flow_to_patches(flow, 16)
+        self._flow_capture = gtf.capture_frame(self.model, self.data, self._renderer, CAMERA_NAME)
+
+    def render(self) -> np.ndarray:
+        """The frame of the latest observation (no second render)."""
+        if self._frame is None:
+            raise RuntimeError("render() called before reset()")
+        return self._frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -------------------------------------------------------------------------------- privileged
+    def privileged_state(self) -> PrivilegedState:
+        body = self.scene.target_body()
+        velocity = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_BODY, body, velocity, 0)
+        agent = self._agent_pos()
+        return PrivilegedState(
+            time_s=float(self.data.time),
+            object_position=self.data.xpos[body].copy(),
+            object_velocity=velocity[3:].copy(),
+            motion_direction=self.scene.motion_direction(),
+            latency_s=self.latency_queue.latency_s,
+            tcp_position=agent[:3].astype(float),
+            tcp_yaw=float(agent[3]),
+            gripper_width_m=float(agent[4]),
+        )
+
+    def predict_object_position(self, time_s: float) -> np.ndarray:
+        """Privileged: the object's position at absolute simulated time ``time_s`` by the motion law."""
+        return self.scene.predict_object_position(time_s)
+
+    def ground_truth_patch_flow(self) -> np.ndarray:
+        """Privileged: true optical flow (14, 14, 2) [px] from the previous frame to the current one,
+        average-pooled over 16x16 patches; zeros at the first frame. Needs ``ground_truth_flow=True``.
+        """
+        if not self._want_flow or self._patch_flow is None:
+            raise RuntimeError("Create the env with ground_truth_flow=True to read the ground-truth flow.")
+        return self._patch_flow

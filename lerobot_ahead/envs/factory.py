@@ -1,0 +1,17 @@
+"""Gymnasium entry point: build a :class:`DynamicSceneEnv` for a scene name."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # osmesa and glfw fail headless here; EGL renders on the CPU
+
+from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv  # noqa: E402
+from lerobot_ahead.envs.scenes import SCENES  # noqa: E402
+
+
+def make_dynamic_scene_env(scene: str, **kwargs) -> DynamicSceneEnv:
+    """``gym.make`` entry point; ``scene`` is an env type such as ``"dyn_conveyor"``."""
+    if scene not in SCENES:
+        raise ValueError(f"Unknown scene {scene!r}; valid scenes: {sorted(SCENES)}")
+    return DynamicSceneEnv(SCENES[scene](), **kwargs)

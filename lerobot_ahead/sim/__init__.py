@@ -1,0 +1,1 @@
+"""MuJoCo simulation components: robot models, dynamic scenes and privileged ground truth."""
