@@ -1,9 +1,15 @@
 """AHEAD predict-then-act for LeRobot.
 
-Importing this package registers, with LeRobot's registries, the dynamic-object env types
-(`dyn_conveyor`, `dyn_beam`, `dyn_pole_push`, `dyn_rolling_ball`) and their gymnasium ids.
+Importing this package registers, with LeRobot's registries:
+
+* env types `dyn_conveyor`, `dyn_beam`, `dyn_pole_push`, `dyn_rolling_ball` (and their gymnasium
+  ids `lerobot_ahead/DynConveyor-v0`, ...), paper Section 5 / Appendix B;
+* robot type `xarm7` and teleoperator types `xarm7_kinesthetic`, `xarm7_keyboard_ee`, paper
+  Section 5 "Physical platform".
+
+LeRobot's CLIs import it through the `lerobot_policy_ahead` distribution (see pyproject.toml).
 """
 
-from lerobot_ahead import envs  # noqa: F401  (registers the env configs and gym ids)
+from lerobot_ahead import envs, robots, teleoperators  # noqa: F401  (registration side effects)
 
 __version__ = "0.1.0"

@@ -132,9 +132,7 @@ def test_projection_with_sensor_camera(model: mujoco.MjModel, renderer: mujoco.R
     assert intrinsics.focal_x_px == pytest.approx(SIZE * 0.004 / 0.006, rel=1e-5)  # non-square pixels
     assert intrinsics.focal_y_px == pytest.approx(SIZE * 0.005 / 0.004, rel=1e-5)
     # MuJoCo renders principalpixel="20 -10" with the principal point 20 px left and 10 px down.
-    assert (intrinsics.principal_x_px, intrinsics.principal_y_px) == pytest.approx(
-        (SIZE / 2 - 20, SIZE / 2 + 10)
-    )
+    assert (intrinsics.principal_x_px, intrinsics.principal_y_px) == pytest.approx((SIZE / 2 - 20, SIZE / 2 + 10))
     rows, cols = np.nonzero(capture.body_id == _body(model, "marker"))
     projected_px, _ = project_world_points(data.xpos[_body(model, "marker")], capture.camera_pose, intrinsics)
     np.testing.assert_allclose(projected_px, [cols.mean() + 0.5, rows.mean() + 0.5], atol=0.3)
@@ -236,9 +234,7 @@ def _camera_flow(
         model.cam_pos[cam_id], model.cam_quat[cam_id] = original_pos, original_quat
 
 
-def test_camera_roll_moves_static_scene_and_background(
-    model: mujoco.MjModel, renderer: mujoco.Renderer
-) -> None:
+def test_camera_roll_moves_static_scene_and_background(model: mujoco.MjModel, renderer: mujoco.Renderer) -> None:
     roll = 0.05  # camera turns counter-clockwise about its own +z (pointing back, out of the screen)
     with _camera_flow(model, renderer, quat=[np.cos(roll / 2), 0.0, 0.0, np.sin(roll / 2)]) as result:
         capture, flow = result

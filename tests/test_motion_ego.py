@@ -59,9 +59,7 @@ def test_pan_zoom_with_moving_object_through_dis():
     prev, nxt = background.copy(), warp_by_homography(background, CAMERA)
     prev[OBJECT_ROWS, OBJECT_COLS] = thing
     dy, dx = int(OBJECT_SHIFT[1]), int(OBJECT_SHIFT[0])
-    nxt[OBJECT_ROWS.start + dy : OBJECT_ROWS.stop + dy, OBJECT_COLS.start + dx : OBJECT_COLS.stop + dx] = (
-        thing
-    )
+    nxt[OBJECT_ROWS.start + dy : OBJECT_ROWS.stop + dy, OBJECT_COLS.start + dx : OBJECT_COLS.stop + dx] = thing
     flow = make_flow_estimator("dis", preset="medium").estimate(prev, nxt)
     result = compensate_ego_motion(flow)
     assert result.status is EgoMotionStatus.OK and result.inlier_ratio > 0.8

@@ -212,9 +212,7 @@ def test_joint_targets_outside_the_box_are_refused_even_in_clip_mode(tmp_path):
 def test_joint_limit_guard_halts_motion_towards_a_limit(tmp_path, control_mode):
     start = np.array(HOME_ANGLES)
     start[1] = math.radians(114.0)  # J2: guard at 115 deg, limit 120 deg
-    robot, sdk = make_robot(
-        tmp_path, sdk=ScriptedXArmAPI(IP, angles=start), control_mode=control_mode, **NO_CAPS
-    )
+    robot, sdk = make_robot(tmp_path, sdk=ScriptedXArmAPI(IP, angles=start), control_mode=control_mode, **NO_CAPS)
     robot.connect()
     if control_mode == "joint":
         towards, away = start.copy(), start.copy()

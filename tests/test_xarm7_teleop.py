@@ -41,10 +41,7 @@ class FakeListener:
 @pytest.fixture
 def fake_pynput(monkeypatch):
     key = types.SimpleNamespace(
-        **{
-            name: f"<{name}>"
-            for name in ("up", "down", "left", "right", "shift", "shift_r", "ctrl_r", "ctrl_l", "esc")
-        }
+        **{name: f"<{name}>" for name in ("up", "down", "left", "right", "shift", "shift_r", "ctrl_r", "ctrl_l", "esc")}
     )
     module = types.SimpleNamespace(Key=key, Listener=FakeListener)
     monkeypatch.setattr(teleop_keyboard, "keyboard", module)

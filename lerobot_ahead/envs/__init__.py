@@ -9,9 +9,9 @@ from lerobot_ahead.envs.configs import (
 )
 
 __all__ = [
-    "DynamicSceneEnvConfig",
     "DynBeamEnvConfig",
     "DynConveyorEnvConfig",
     "DynPolePushEnvConfig",
     "DynRollingBallEnvConfig",
+    "DynamicSceneEnvConfig",
 ]

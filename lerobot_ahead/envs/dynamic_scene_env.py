@@ -22,9 +22,10 @@ reachable only through :meth:`DynamicSceneEnv.privileged_state` and
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import mujoco
@@ -63,7 +64,7 @@ class PrivilegedState:
 class DynamicSceneEnv(gym.Env):
     """A Panda, a fixed camera and one moving object (see the module docstring)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
 
     def __init__(
         self,
@@ -156,9 +157,7 @@ class DynamicSceneEnv(gym.Env):
         cam = self.model.camera(CAMERA_NAME).id
         self.model.cam_pos[cam] = self._nominal_cam_pos + rng.uniform(-1, 1, 3) * CAMERA_JITTER_POS_M
         jitter = np.zeros(4)
-        mujoco.mju_axisAngle2Quat(
-            jitter, rng.normal(size=3) + 1e-9, rng.uniform(-1, 1) * CAMERA_JITTER_ROT_RAD
-        )
+        mujoco.mju_axisAngle2Quat(jitter, rng.normal(size=3) + 1e-9, rng.uniform(-1, 1) * CAMERA_JITTER_ROT_RAD)
         quat = np.zeros(4)
         mujoco.mju_mulQuat(quat, self._nominal_cam_quat, jitter)
         self.model.cam_quat[cam] = quat
@@ -176,7 +175,7 @@ class DynamicSceneEnv(gym.Env):
         boundaries = [start, *self.latency_queue.switch_times_within(start, start + self.control_dt)]
         boundaries.append(start + self.control_dt)
         substep = 0
-        for seg_start, seg_end in zip(boundaries[:-1], boundaries[1:], strict=True):
+        for seg_start, seg_end in itertools.pairwise(boundaries):
             command = self.latency_queue.command_at(seg_start)
             n_sub = round((seg_end - start) / self.model.opt.timestep) - substep
             if n_sub <= 0:

@@ -6,8 +6,8 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # osmesa and glfw fail headless here; EGL renders on the CPU
 
-from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv  # noqa: E402
-from lerobot_ahead.envs.scenes import SCENES  # noqa: E402
+from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv
+from lerobot_ahead.envs.scenes import SCENES
 
 
 def make_dynamic_scene_env(scene: str, **kwargs) -> DynamicSceneEnv:

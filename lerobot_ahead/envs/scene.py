@@ -150,9 +150,10 @@ class StopBallSuccess:
 
     def on_substep(self, data: mujoco.MjData, time_s: float) -> None:
         """Catch the first contact at physics resolution (a bounce can be shorter than a control step)."""
-        if self.contact_time_s is None and np.isin(
-            bodies_touching(self.model, data, self.ball_body), self.gripper_bodies
-        ).any():
+        if (
+            self.contact_time_s is None
+            and np.isin(bodies_touching(self.model, data, self.ball_body), self.gripper_bodies).any()
+        ):
             self.contact_time_s = time_s
             self.speed_before_contact = self._last_speed
 

@@ -82,9 +82,7 @@ class JointAccelerationLimit(mink.Limit):
         del configuration  # the bound does not depend on the configuration
         upper = (self.qd_previous + self._qdd_max * dt) * dt
         lower = (self.qd_previous - self._qdd_max * dt) * dt
-        return mink.Constraint(
-            G=np.vstack([self._projection, -self._projection]), h=np.hstack([upper, -lower])
-        )
+        return mink.Constraint(G=np.vstack([self._projection, -self._projection]), h=np.hstack([upper, -lower]))
 
 
 class EndEffectorController:
@@ -113,9 +111,7 @@ class EndEffectorController:
             mink.ConfigurationLimit(self._model),
             mink.VelocityLimit(self._model, dict(zip(JOINT_NAMES, self.limits.qd_max, strict=True))),
         ]
-        self._acceleration_limit = JointAccelerationLimit(
-            self._model, self._arm_dof_adr, np.array(self.limits.qdd_max)
-        )
+        self._acceleration_limit = JointAccelerationLimit(self._model, self._arm_dof_adr, np.array(self.limits.qdd_max))
         self._limits.append(self._acceleration_limit)
         self._qd_max = np.array(self.limits.qd_max)
         self.reset(np.array(PANDA_HOME_Q))
@@ -159,17 +155,13 @@ class EndEffectorController:
         self._acceleration_limit.qd_previous = self.qd_ref
         tasks = [self._frame_task, self._posture_task, self._damping_task]
         try:
-            qd_full = mink.solve_ik(
-                self._configuration, tasks, dt, solver="daqp", damping=1e-4, limits=self._limits
-            )
+            qd_full = mink.solve_ik(self._configuration, tasks, dt, solver="daqp", damping=1e-4, limits=self._limits)
         except mink.NoSolutionFound:  # braking at a joint limit can conflict with the acceleration bound
             qd_full = mink.solve_ik(
                 self._configuration, tasks, dt, solver="daqp", damping=1e-4, limits=self._limits[:2]
             )
         self.qd_ref = np.clip(qd_full[self._arm_dof_adr], -self._qd_max, self._qd_max)
-        self.q_ref = np.clip(
-            self.q_ref + self.qd_ref * dt, np.array(self.limits.q_min), np.array(self.limits.q_max)
-        )
+        self.q_ref = np.clip(self.q_ref + self.qd_ref * dt, np.array(self.limits.q_min), np.array(self.limits.q_max))
         return self.q_ref
 
     def _next_linear_velocity(self, error: np.ndarray, dt: float) -> np.ndarray:

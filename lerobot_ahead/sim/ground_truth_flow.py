@@ -76,9 +76,7 @@ class FlowCapture:
 
 def camera_id(model: mujoco.MjModel, camera: str | int) -> int:
     """Id of a model camera given by name or id; the free camera (-1) is not supported."""
-    cam_id = (
-        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) if isinstance(camera, str) else camera
-    )
+    cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) if isinstance(camera, str) else camera
     if not 0 <= cam_id < model.ncam:
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
         raise ValueError(f"camera {camera!r} is not a model camera; the model has {names}")
@@ -233,9 +231,7 @@ def ground_truth_flow(
     # Background is at infinity: a point one unit along the old ray from the new camera centre projects
     # to the same pixel as the direction itself, so only camera rotation moves it.
     background = previous.body_id == NO_BODY
-    rays_world = (
-        _rays_camera(previous.intrinsics)[background] @ previous.camera_pose.rotation_camera_to_world.T
-    )
+    rays_world = _rays_camera(previous.intrinsics)[background] @ previous.camera_pose.rotation_camera_to_world.T
     points_world[background] = pose_now.position_world + rays_world
     pixels_now, depth_now = project_world_points(points_world, pose_now, previous.intrinsics)
     flow = pixels_now - pixel_centres(previous.intrinsics)  # (H, W, 2)
@@ -253,8 +249,6 @@ def pool_flow_to_patches(flow: np.ndarray, patch_size: int = 16) -> np.ndarray:
         raise ValueError(f"flow must have shape (H, W, 2), got {flow.shape}")
     height, width = flow.shape[:2]
     if patch_size <= 0 or height % patch_size or width % patch_size:
-        raise ValueError(
-            f"flow of size {height}x{width} (HxW) is not divisible into {patch_size}x{patch_size} patches"
-        )
+        raise ValueError(f"flow of size {height}x{width} (HxW) is not divisible into {patch_size}x{patch_size} patches")
     patches = flow.reshape(height // patch_size, patch_size, width // patch_size, patch_size, 2)
     return patches.mean(axis=(1, 3), dtype=np.float64).astype(flow.dtype)

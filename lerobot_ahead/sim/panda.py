@@ -125,9 +125,7 @@ def _hand_xml(limits: PandaLimits, hand_attachments: str) -> str:
     )
 
 
-def panda_body_xml(
-    limits: PandaLimits, base_pos: tuple[float, float, float], hand_attachments: str = ""
-) -> str:
+def panda_body_xml(limits: PandaLimits, base_pos: tuple[float, float, float], hand_attachments: str = "") -> str:
     """The arm's body tree in MJCF, rooted at ``panda_link0`` placed at ``base_pos`` (world frame).
 
     ``hand_attachments`` is MJCF inserted inside the hand body (the paddle or net of later scenes).

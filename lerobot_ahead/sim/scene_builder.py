@@ -88,9 +88,7 @@ class SceneBuilder:
 
     def add(self, prop: Prop) -> SceneBuilder:
         if any(p.name == prop.name for p in self.props):
-            raise ValueError(
-                f"A prop named {prop.name!r} is already in the scene; prop names must be unique."
-            )
+            raise ValueError(f"A prop named {prop.name!r} is already in the scene; prop names must be unique.")
         self.props.append(prop)
         return self
 

@@ -59,9 +59,7 @@ class BeamScene(CarriedCupScene):
 
     def sample_episode(self, rng: np.random.Generator, speed_m_s: float, regime: Regime) -> CarriedCupEpisode:
         direction = float(rng.choice([-1.0, 1.0]))
-        position = np.array(
-            [rng.uniform(0.45, 0.58), rng.uniform(-0.04, 0.04), rng.uniform(*BEAM_TOP_RANGE_M)]
-        )
+        position = np.array([rng.uniform(0.45, 0.58), rng.uniform(-0.04, 0.04), rng.uniform(*BEAM_TOP_RANGE_M)])
         return CarriedCupEpisode(
             track_position=position,
             track_yaw=float(rng.uniform(*BEAM_YAW_RANGE_RAD)),

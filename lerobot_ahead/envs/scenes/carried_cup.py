@@ -26,7 +26,7 @@ CUP_HALF_HEIGHT_M = 0.045
 CUP_XML = (
     '<body name="cup" pos="0.5 0 0.5"><freejoint name="cup_free"/>'
     f'<geom name="cup_geom" type="cylinder" size="{CUP_RADIUS_M} {CUP_HALF_HEIGHT_M}" mass="0.15" '
-    f'rgba="0.85 0.08 0.08 1" friction="1.0 0.01 0.001" {OBJECT_COLLISION}/>'
+    f'rgba="0.85 0.08 0.08 1" friction="0.5 0.01 0.001" {OBJECT_COLLISION}/>'
     '<geom type="cylinder" size="0.023 0.002" pos="0 0 0.0445" rgba="0.45 0.02 0.02 1" '
     'contype="0" conaffinity="0" mass="0.001"/></body>'
 )
@@ -52,9 +52,7 @@ def sample_profile(rng: np.random.Generator, speed_m_s: float, regime: Regime) -
     return SpeedProfile(speed_m_s, regime, acceleration)
 
 
-def sample_cup_start(
-    rng: np.random.Generator, direction: float, speed_m_s: float, static_half_range: float
-) -> float:
+def sample_cup_start(rng: np.random.Generator, direction: float, speed_m_s: float, static_half_range: float) -> float:
     """Moving cups spawn upstream so they cross the workspace; static cups anywhere reachable."""
     if speed_m_s == 0.0:
         return float(rng.uniform(-static_half_range, static_half_range))
@@ -119,17 +117,13 @@ class CarriedCupScene(DynamicScene):
     def cup_start_position(self) -> np.ndarray:
         assert self.episode is not None
         e = self.episode
-        on_track = (
-            e.track_position + self.track_axis() * e.cup_start_s + self.track_normal() * e.cup_lateral_m
-        )
+        on_track = e.track_position + self.track_axis() * e.cup_start_s + self.track_normal() * e.cup_lateral_m
         return np.array([on_track[0], on_track[1], self.cup_rest_height()])
 
     def drive(self, data: mujoco.MjData, time_s: float) -> None:
         assert self.episode is not None
         e = self.episode
-        data.qpos[self._carrier_qpos] = self.carrier_offset_at_start() + e.direction * e.profile.distance(
-            time_s
-        )
+        data.qpos[self._carrier_qpos] = self.carrier_offset_at_start() + e.direction * e.profile.distance(time_s)
         data.qvel[self._carrier_dof] = e.direction * e.profile.speed(time_s)
 
     # -------------------------------------------------------------------------------- privileged

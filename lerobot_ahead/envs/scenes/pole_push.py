@@ -4,7 +4,7 @@ Paper: Appendix B "Pole push + cup": a pole pushes a cup laterally across the wo
 randomized speed between 8 and 22 cm/s; the robot must intercept the cup. Randomized per episode:
 push direction (lateral, +-25 degrees) and starting offset. The acceleration regime is "frictional
 deceleration": the pusher slows at a constant rate, as a cup sliding under friction would.
-The pusher is a low horizontal pole ending in a flat plate (2.4 cm tall), so the gripper's fingers
+The pusher is a low horizontal pole ending in a flat plate (3.6 cm tall), so the gripper's fingers
 close on the cup above it.
 """
 
@@ -49,8 +49,8 @@ class PolePushScene(CarriedCupScene):
         # Pusher frame: local +y is the push direction; the plate's front face is at y = 0.
         pusher = (
             '<body name="pusher"><joint name="pusher_slide" type="slide" axis="0 1 0" damping="0"/>'
-            f'<geom name="pusher_plate" type="box" size="0.05 {PLATE_HALF_THICKNESS_M} 0.012" '
-            f'pos="0 {-PLATE_HALF_THICKNESS_M} 0.013" mass="1" rgba="0.25 0.45 0.3 1" friction="0.3 0.01 0.001" '
+            f'<geom name="pusher_plate" type="box" size="0.05 {PLATE_HALF_THICKNESS_M} 0.016" '
+            f'pos="0 {-PLATE_HALF_THICKNESS_M} 0.02" mass="1" rgba="0.25 0.45 0.3 1" friction="0.3 0.01 0.001" '
             f"{OBJECT_COLLISION}/>"
             f'<geom name="pusher_pole" type="capsule" size="0.01 {POLE_HALF_LENGTH_M}" '
             f'pos="0 {-2 * PLATE_HALF_THICKNESS_M - POLE_HALF_LENGTH_M} 0.013" quat="0.7071068 0.7071068 0 0" '
@@ -61,9 +61,7 @@ class PolePushScene(CarriedCupScene):
 
     def sample_episode(self, rng: np.random.Generator, speed_m_s: float, regime: Regime) -> CarriedCupEpisode:
         lateral_sign = float(rng.choice([-1.0, 1.0]))  # push toward +y or -y in the world
-        yaw = float(rng.uniform(-PUSH_YAW_JITTER_RAD, PUSH_YAW_JITTER_RAD)) + (
-            0.0 if lateral_sign > 0 else math.pi
-        )
+        yaw = float(rng.uniform(-PUSH_YAW_JITTER_RAD, PUSH_YAW_JITTER_RAD)) + (0.0 if lateral_sign > 0 else math.pi)
         deceleration = float(rng.uniform(*DECELERATION_RANGE_M_S2)) if regime is Regime.DECELERATE else 0.0
         return CarriedCupEpisode(
             track_position=np.array([rng.uniform(0.45, 0.58), rng.uniform(-0.04, 0.04), 0.0]),

@@ -72,13 +72,8 @@ class RollingBallScene(DynamicScene):
         self._ball_qpos, self._ball_dof = joint.qposadr[0], joint.dofadr[0]
         self.episode: RollingBallEpisode | None = None
 
-    def sample_episode(
-        self, rng: np.random.Generator, speed_m_s: float, regime: Regime
-    ) -> RollingBallEpisode:
-        heading = (
-            float(rng.uniform(-HEADING_JITTER_RAD, HEADING_JITTER_RAD))
-            + float(rng.choice([0.5, -0.5])) * math.pi
-        )
+    def sample_episode(self, rng: np.random.Generator, speed_m_s: float, regime: Regime) -> RollingBallEpisode:
+        heading = float(rng.uniform(-HEADING_JITTER_RAD, HEADING_JITTER_RAD)) + float(rng.choice([0.5, -0.5])) * math.pi
         slope = float(rng.uniform(*SLOPE_RANGE_RAD)) if regime is Regime.ACCELERATE else 0.0
         start = float(rng.uniform(-0.45, -0.35)) if speed_m_s > 0 else float(rng.uniform(-0.2, 0.2))
         center = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.04, 0.04), 0.0])
@@ -115,9 +110,7 @@ class RollingBallScene(DynamicScene):
         """
         assert self.episode is not None
         e = self.episode
-        downhill_end = (
-            e.board_center + np.array([math.cos(e.heading), math.sin(e.heading), 0.0]) * BOARD_HALF_LENGTH_M
-        )
+        downhill_end = e.board_center + np.array([math.cos(e.heading), math.sin(e.heading), 0.0]) * BOARD_HALF_LENGTH_M
         return downhill_end + self.roll_direction() * (s - BOARD_HALF_LENGTH_M)
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData, params: RollingBallEpisode) -> None:
@@ -130,14 +123,10 @@ class RollingBallScene(DynamicScene):
         model.body_pos[self._board] = self.board_point(0.0)
         model.body_quat[self._board] = quat
         velocity = self.roll_direction() * params.speed_m_s
-        data.qpos[self._ball_qpos : self._ball_qpos + 3] = (
-            self.board_point(params.start_s) + z_axis * BALL_RADIUS_M
-        )
+        data.qpos[self._ball_qpos : self._ball_qpos + 3] = self.board_point(params.start_s) + z_axis * BALL_RADIUS_M
         data.qpos[self._ball_qpos + 3 : self._ball_qpos + 7] = [1.0, 0.0, 0.0, 0.0]
         data.qvel[self._ball_dof : self._ball_dof + 3] = velocity
-        data.qvel[self._ball_dof + 3 : self._ball_dof + 6] = (
-            np.cross(z_axis, velocity) / BALL_RADIUS_M
-        )  # rolling
+        data.qvel[self._ball_dof + 3 : self._ball_dof + 6] = np.cross(z_axis, velocity) / BALL_RADIUS_M  # rolling
 
     def rolling_acceleration(self) -> float:
         """A solid sphere rolling without slipping: a = 5/7 g sin(slope)."""

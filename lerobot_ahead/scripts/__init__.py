@@ -1,0 +1,1 @@
+"""Command-line tools of the package (each a LeRobot-style draccus CLI)."""

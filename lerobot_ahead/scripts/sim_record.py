@@ -1,0 +1,257 @@
+"""`lerobot-ahead-sim-record`: record episodes of a dynamic scene into a LeRobotDataset v3.
+
+Paper: Appendix B (the simulated scenes) and Appendix A "Training Protocol" (the in-domain sim data
+the world model is fine-tuned on; the static expert demonstrations the frozen VLA is trained on).
+
+    lerobot-ahead-sim-record --env.type=dyn_conveyor --env.speed_cm_s=0 --episodes=200 \\
+        --dataset.repo_id=local/dyn_conveyor_static_expert --dataset.root=data/dyn_conveyor_static_expert
+
+The driver is the privileged scripted expert (default) or any LeRobot policy (``--policy.path=...``).
+Episode ``i`` of the recording uses env seed ``seed + i`` (attempts, counting discarded ones), so a
+recording is reproducible. ``--resume=true`` continues an interrupted recording from the state
+file it keeps in the dataset's ``meta/`` folder; a finished episode is never lost.
+
+Features written: ``observation.images.front`` (video), ``observation.state`` (12), ``action`` (5),
+``next.success``/``next.done``, and privileged ground truth under ``privileged.*`` (object position
+and velocity, the episode's speed, and with ``--env.ground_truth_flow=true`` the true optical flow
+pooled per 16x16 patch, flat (392,) = (14*14, 2) in px per frame from the previous frame, x right,
+y down). LeRobot's training batches keep only ``observation.*``/``action`` keys, so privileged
+features never reach a policy.
+"""
+
+import json
+import logging
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lerobot.configs import parser
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.import_utils import register_third_party_plugins
+from lerobot.utils.utils import init_logging
+from tqdm import tqdm
+
+from lerobot_ahead.envs.configs import CAMERA_KEY, DynamicSceneEnvConfig
+from lerobot_ahead.scripts.drivers import EpisodeDriver, make_driver
+
+STATE_FILE = "meta/lerobot_ahead_recording.json"
+STATE_NAMES = ["tcp_x", "tcp_y", "tcp_z", "tcp_yaw", "gripper_width"] + [f"joint_{i}" for i in range(1, 8)]
+ACTION_NAMES = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
+
+
+@dataclass
+class SimDatasetConfig:
+    """Where and how to write: ``repo_id`` (required), local ``root``, video or image frames."""
+
+    repo_id: str = ""
+    root: str | None = None
+    video: bool = True
+    push_to_hub: bool = False
+
+
+@dataclass
+class SimRecordConfig:
+    """Attributes:
+    env: the scene (``--env.type=dyn_conveyor`` and its fields).
+    dataset: output dataset.
+    policy: a LeRobot policy to drive instead of the expert (``--policy.path=...``).
+    episodes: number of episodes the dataset should hold when the run ends.
+    seed: env seed of the first attempt; attempt ``k`` uses ``seed + k``.
+    keep_failed: keep episodes that did not succeed (default: only successes, as demonstrations).
+    max_attempts: stop after this many attempts even if fewer episodes were kept (0: 3x episodes).
+    resume: continue an existing recording.
+    """
+
+    env: EnvConfig
+    dataset: SimDatasetConfig = field(default_factory=SimDatasetConfig)
+    policy: PreTrainedConfig | None = None
+    episodes: int = 50
+    seed: int = 0
+    keep_failed: bool = False
+    max_attempts: int = 0
+    resume: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.env, DynamicSceneEnvConfig):
+            raise ValueError(
+                f"--env.type={self.env.type} is not one of this package's dynamic scenes; use one of "
+                "dyn_conveyor, dyn_beam, dyn_pole_push, dyn_rolling_ball"
+            )
+        policy_path = parser.get_path_arg("policy")
+        if policy_path:
+            cli_overrides = parser.get_cli_overrides("policy") or []
+            self.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=cli_overrides)
+            self.policy.pretrained_path = Path(policy_path)
+        if not self.dataset.repo_id:
+            raise ValueError("--dataset.repo_id is required, e.g. --dataset.repo_id=local/dyn_conveyor_expert")
+        if self.episodes <= 0:
+            raise ValueError(f"--episodes={self.episodes} must be a positive number of episodes")
+        if self.max_attempts < 0:
+            raise ValueError(f"--max_attempts={self.max_attempts} must be >= 0 (0 means 3x --episodes)")
+
+    @classmethod
+    def __get_path_fields__(cls) -> list[str]:
+        return ["policy"]
+
+
+def dataset_features(cfg: DynamicSceneEnvConfig) -> dict:
+    size = cfg.image_size
+    features = {
+        f"{OBS_IMAGES}.{CAMERA_KEY}": {
+            "dtype": "video",
+            "shape": (size, size, 3),
+            "names": ["height", "width", "channels"],
+        },
+        OBS_STATE: {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": STATE_NAMES},
+        ACTION: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": ACTION_NAMES},
+        "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+        "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+        "privileged.object_position": {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        "privileged.object_velocity": {"dtype": "float32", "shape": (3,), "names": ["vx", "vy", "vz"]},
+        "privileged.speed_cm_s": {"dtype": "float32", "shape": (1,), "names": None},
+    }
+    if cfg.ground_truth_flow:
+        n = (size // 16) ** 2 * 2
+        features["privileged.patch_flow"] = {"dtype": "float32", "shape": (n,), "names": None}
+    return features
+
+
+class RecordingState:
+    """Progress of a recording, saved next to the dataset's metadata after every episode."""
+
+    def __init__(self, root: Path, cfg: SimRecordConfig) -> None:
+        self.path = root / STATE_FILE
+        self.env = {k: v for k, v in asdict(cfg.env).items() if k not in ("features", "features_map")}
+        self.env["type"] = cfg.env.type
+        self.next_attempt = 0
+        self.kept = 0
+
+    def load(self) -> None:
+        if not self.path.exists():
+            raise FileNotFoundError(
+                f"{self.path} not found: this dataset was not recorded by lerobot-ahead-sim-record, or no "
+                "episode finished yet. Start a new recording without --resume."
+            )
+        saved = json.loads(self.path.read_text())
+        if saved["env"] != self.env:
+            raise ValueError(
+                f"--resume with a different env config than the recording's: recorded {saved['env']}, "
+                f"requested {self.env}. Pass the same --env.* flags, or record into a new dataset."
+            )
+        self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
+
+    def save(self) -> None:
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps({"env": self.env, "next_attempt": self.next_attempt, "kept": self.kept}, indent=2))
+        tmp.replace(self.path)  # atomic: a crash never leaves a half-written state file
+
+
+def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
+    root = Path(cfg.dataset.root) if cfg.dataset.root else None
+    if cfg.resume:
+        if root is None:
+            raise ValueError("--resume=true needs --dataset.root (the folder of the recording to continue)")
+        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=root)
+        state = RecordingState(dataset.root, cfg)
+        state.load()
+        if dataset.meta.total_episodes != state.kept:
+            raise RuntimeError(
+                f"{dataset.root}: the dataset holds {dataset.meta.total_episodes} episodes but the recording "
+                f"state says {state.kept}; refusing to resume into an inconsistent dataset."
+            )
+        return dataset, state
+    if root is not None and root.exists():
+        raise FileExistsError(
+            f"{root} already exists: pass --resume=true to continue it, or choose a new --dataset.root"
+        )
+    dataset = LeRobotDataset.create(
+        cfg.dataset.repo_id,
+        fps=cfg.env.fps,
+        features=dataset_features(cfg.env),
+        root=root,
+        robot_type="franka_panda_sim",
+        use_videos=cfg.dataset.video,
+    )
+    state = RecordingState(dataset.root, cfg)
+    state.save()
+    return dataset, state
+
+
+def record_episode(driver: EpisodeDriver, dataset: LeRobotDataset, seed: int, with_flow: bool) -> bool:
+    """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded."""
+    observation, info = driver.reset(seed)
+    env = driver.env
+    speed = np.array([info["speed_cm_s"]], np.float32)
+    done, success = False, False
+    while not done:
+        state = env.privileged_state()
+        frame = {
+            f"{OBS_IMAGES}.{CAMERA_KEY}": observation["pixels"][CAMERA_KEY],
+            OBS_STATE: observation["agent_pos"],
+            "privileged.object_position": state.object_position.astype(np.float32),
+            "privileged.object_velocity": state.object_velocity.astype(np.float32),
+            "privileged.speed_cm_s": speed,
+        }
+        if with_flow:
+            frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
+        action = driver.act(observation)
+        observation, _, terminated, truncated, info = driver.step(action)
+        success = bool(info["is_success"])
+        done = terminated or truncated
+        frame[ACTION] = action.astype(np.float32)
+        frame["next.success"] = np.array([success])
+        frame["next.done"] = np.array([done])
+        dataset.add_frame({**frame, "task": env.task_description})
+    return success
+
+
+def record(cfg: SimRecordConfig) -> Path:
+    dataset, state = open_dataset(cfg)
+    driver = make_driver(cfg.env, cfg.policy)
+    max_attempts = cfg.max_attempts or 3 * cfg.episodes
+    progress = tqdm(total=cfg.episodes, initial=state.kept, desc=f"recording {cfg.env.type}", unit="episode")
+    try:
+        while state.kept < cfg.episodes and state.next_attempt < max_attempts:
+            success = record_episode(driver, dataset, cfg.seed + state.next_attempt, cfg.env.ground_truth_flow)
+            state.next_attempt += 1
+            if success or cfg.keep_failed:
+                dataset.save_episode()
+                state.kept += 1
+                progress.update(1)
+            else:
+                dataset.clear_episode_buffer()
+            state.save()
+            progress.set_postfix(attempts=state.next_attempt, kept=state.kept)
+    finally:
+        progress.close()
+        driver.close()
+        dataset.finalize()
+    if state.kept < cfg.episodes:
+        logging.warning(
+            "Stopped after %d attempts with %d of %d episodes kept (raise --max_attempts or use --keep_failed)",
+            state.next_attempt,
+            state.kept,
+            cfg.episodes,
+        )
+    logging.info("Wrote %d episodes to %s", state.kept, dataset.root)
+    if cfg.dataset.push_to_hub:
+        dataset.push_to_hub()
+    return Path(dataset.root)
+
+
+@parser.wrap()
+def record_main(cfg: SimRecordConfig) -> Path:
+    return record(cfg)
+
+
+def main() -> None:
+    init_logging()
+    register_third_party_plugins()
+    record_main()
+
+
+if __name__ == "__main__":
+    main()

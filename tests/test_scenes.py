@@ -1,0 +1,156 @@
+"""The four dynamic scenes as gymnasium envs: spaces, seeding, motion law, latency, configs."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import lerobot_ahead  # noqa: F401  (registers the gym ids)
+from lerobot_ahead.envs.configs import (
+    DynBeamEnvConfig,
+    DynConveyorEnvConfig,
+    DynPolePushEnvConfig,
+    DynRollingBallEnvConfig,
+)
+
+CONFIGS = [DynConveyorEnvConfig, DynBeamEnvConfig, DynPolePushEnvConfig, DynRollingBallEnvConfig]
+
+
+def make(cfg_cls, **overrides):
+    cfg = cfg_cls(**overrides)
+    return gym.make(cfg.gym_id, disable_env_checker=True, **cfg.gym_kwargs)
+
+
+def hold_action(env) -> np.ndarray:
+    state = env.unwrapped.privileged_state()
+    return np.array([*state.tcp_position, state.tcp_yaw, 0.0], np.float32)
+
+
+@pytest.mark.parametrize("cfg_cls", CONFIGS)
+def test_observation_matches_the_declared_features(cfg_cls):
+    env = make(cfg_cls)
+    obs, info = env.reset(seed=3)
+    assert obs["pixels"]["front"].shape == (224, 224, 3) and obs["pixels"]["front"].dtype == np.uint8
+    assert obs["agent_pos"].shape == (12,) and obs["agent_pos"].dtype == np.float32
+    assert env.observation_space.contains(obs)
+    assert info["is_success"] is False
+    cfg = cfg_cls()
+    assert cfg.features["pixels/front"].shape == (224, 224, 3)
+    assert env.unwrapped.task_description and env.unwrapped.task == env.unwrapped.task_description
+    env.close()
+
+
+@pytest.mark.parametrize("cfg_cls", CONFIGS)
+def test_same_seed_same_episode_different_seed_different_episode(cfg_cls):
+    rollouts = []
+    for seed in (11, 11, 12):
+        env = make(cfg_cls)
+        obs, _ = env.reset(seed=seed)
+        frames, states = [obs["pixels"]["front"]], [obs["agent_pos"]]
+        action = hold_action(env)
+        action[2] -= 0.1  # move a little so the arm's dynamics are part of what must repeat
+        for _ in range(8):
+            obs, *_ = env.step(action)
+            frames.append(obs["pixels"]["front"])
+            states.append(obs["agent_pos"])
+        rollouts.append((np.stack(frames), np.stack(states), env.unwrapped.privileged_state().object_position))
+        env.close()
+    for a, b in zip(rollouts[0], rollouts[1], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(rollouts[0][0], rollouts[2][0])
+
+
+@pytest.mark.parametrize("cfg_cls", CONFIGS)
+def test_object_follows_its_motion_law(cfg_cls):
+    env = make(cfg_cls, speed_cm_s=15.0)
+    env.reset(seed=5)
+    action = hold_action(env)
+    for _ in range(20):
+        env.step(action)
+    before = env.unwrapped.privileged_state()
+    for _ in range(10):
+        env.step(action)
+    state = env.unwrapped.privileged_state()
+    predicted = env.unwrapped.predict_object_position(state.time_s)
+    assert np.linalg.norm(state.object_position - predicted) < 0.01
+    # Mean speed over the last 1/3 s (a pushed cup's contact makes its instantaneous speed jitter).
+    speed = np.linalg.norm((state.object_position - before.object_position)[:2]) / (state.time_s - before.time_s)
+    assert speed == pytest.approx(0.15, abs=0.01)
+    env.close()
+
+
+@pytest.mark.parametrize("cfg_cls", CONFIGS)
+def test_static_scene_does_not_move(cfg_cls):
+    env = make(cfg_cls, speed_cm_s=0.0)
+    env.reset(seed=2)
+    start = env.unwrapped.privileged_state().object_position
+    action = hold_action(env)
+    for _ in range(20):
+        env.step(action)
+    np.testing.assert_allclose(env.unwrapped.privileged_state().object_position, start, atol=2e-3)
+    env.close()
+
+
+def test_acceleration_regime_speeds_the_belt_up():
+    env = make(DynConveyorEnvConfig, speed_cm_s=10.0, regime="accelerate")
+    env.reset(seed=4)
+    action = hold_action(env)
+    speeds = []
+    for _ in range(60):
+        env.step(action)
+        speeds.append(np.linalg.norm(env.unwrapped.privileged_state().object_velocity[:2]))
+    assert speeds[-1] > speeds[5] + 0.02
+    env.close()
+
+
+def test_latency_delays_the_command_by_the_configured_time():
+    """100 ms at 30 Hz: the commands of steps 0-2 take effect at 100, 133, 167 ms of simulated time."""
+    env = make(DynConveyorEnvConfig, speed_cm_s=0.0, latency_ms=100.0)
+    env.reset(seed=0)
+    controller = env.unwrapped.controller
+    start = controller.q_ref.copy()
+    far = hold_action(env)
+    far[1] += 0.3
+    for step in range(3):
+        env.step(far)
+        if step < 2:  # the first command acts at t = 100 ms, i.e. in the 4th step (t in [100, 133) ms)
+            np.testing.assert_array_equal(controller.q_ref, start)
+    env.step(far)
+    assert np.abs(controller.q_ref - start).max() > 0
+    env.close()
+
+
+def test_zero_latency_acts_in_the_same_step():
+    env = make(DynConveyorEnvConfig, speed_cm_s=0.0, latency_ms=0.0)
+    env.reset(seed=0)
+    start = env.unwrapped.controller.q_ref.copy()
+    far = hold_action(env)
+    far[1] += 0.3
+    env.step(far)
+    assert np.abs(env.unwrapped.controller.q_ref - start).max() > 0
+    env.close()
+
+
+def test_nan_action_is_refused_with_a_clear_message():
+    env = make(DynConveyorEnvConfig)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="5 finite numbers"):
+        env.step(np.array([np.nan, 0, 0, 0, 0], np.float32))
+    env.close()
+
+
+@pytest.mark.parametrize(
+    ("cfg_cls", "overrides", "message"),
+    [
+        (DynConveyorEnvConfig, {"speed_cm_s": -1.0}, "speed_cm_s"),
+        (DynConveyorEnvConfig, {"speed_cm_s": 45.0}, r"\[0, 40.0\]"),
+        (DynBeamEnvConfig, {"speed_cm_s": 31.0}, "physical range"),
+        (DynConveyorEnvConfig, {"regime": "wobble"}, r"\['constant', 'accelerate', 'decelerate'\]"),
+        (DynPolePushEnvConfig, {"regime": "accelerate"}, r"\['constant', 'decelerate'\]"),
+        (DynRollingBallEnvConfig, {"regime": "decelerate"}, r"\['constant', 'accelerate'\]"),
+        (DynConveyorEnvConfig, {"latency_ms": -5.0}, "latency_ms"),
+        (DynConveyorEnvConfig, {"image_size": 100}, "image_size"),
+    ],
+)
+def test_bad_config_fails_at_config_time_naming_the_field(cfg_cls, overrides, message):
+    with pytest.raises(ValueError, match=message):
+        cfg_cls(**overrides)

@@ -1,0 +1,61 @@
+"""`lerobot-ahead-sim-record`: expert episodes into a LeRobotDataset v3, resumable, privileged keys apart."""
+
+import json
+
+import numpy as np
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+from lerobot_ahead.scripts.sim_record import STATE_FILE, SimDatasetConfig, SimRecordConfig, record
+
+
+def config(root, episodes, resume=False, **env):
+    return SimRecordConfig(
+        env=DynConveyorEnvConfig(speed_cm_s=0.0, latency_ms=0.0, **env),
+        dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root)),
+        episodes=episodes,
+        seed=100,
+        resume=resume,
+    )
+
+
+def test_records_resumes_and_reads_back(tmp_path):
+    root = tmp_path / "ds"
+    record(config(root, 1, ground_truth_flow=True))
+    record(config(root, 2, resume=True, ground_truth_flow=True))
+    dataset = LeRobotDataset("local/test_sim_record", root=root)
+    assert dataset.meta.total_episodes == 2
+    assert dataset.meta.fps == 30
+    item = dataset[5]
+    assert item["observation.images.front"].shape == (3, 224, 224)
+    assert item["observation.state"].shape == (12,) and item["action"].shape == (5,)
+    assert item["privileged.patch_flow"].shape == (392,)
+    assert item["task"] == "pick up the red cup from the conveyor belt"
+    ends = [dataset[int(i) - 1]["next.success"].item() for i in dataset.meta.episodes["dataset_to_index"]]
+    assert all(ends)  # only successful demonstrations are kept by default
+    state = json.loads((root / STATE_FILE).read_text())
+    assert state["kept"] == 2 and state["next_attempt"] >= 2
+    assert np.isfinite(dataset.hf_dataset["action"][0].numpy()).all()
+
+
+def test_resume_with_another_env_config_is_refused(tmp_path):
+    root = tmp_path / "ds"
+    record(config(root, 1))
+    with pytest.raises(ValueError, match="different env config"):
+        record(
+            SimRecordConfig(
+                env=DynConveyorEnvConfig(speed_cm_s=10.0, latency_ms=0.0),
+                dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root)),
+                episodes=2,
+                resume=True,
+            )
+        )
+    assert LeRobotDataset("local/test_sim_record", root=root).meta.total_episodes == 1  # untouched
+
+
+def test_existing_root_without_resume_is_refused(tmp_path):
+    root = tmp_path / "ds"
+    root.mkdir()
+    with pytest.raises(FileExistsError, match="--resume=true"):
+        record(config(root, 1))
