@@ -10,6 +10,12 @@ Importing this package registers, with LeRobot's registries:
 LeRobot's CLIs import it through the `lerobot_policy_ahead` distribution (see pyproject.toml).
 """
 
+import os
+
+# Headless rendering through EGL unless the user chose a backend: osmesa and glfw fail without a display.
+# This must run before anything imports mujoco, which reads MUJOCO_GL once at import.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 from lerobot_ahead import envs, robots, teleoperators  # noqa: F401  (registration side effects)
 
 __version__ = "0.1.0"

@@ -58,7 +58,7 @@ def test_lerobot_eval_runs_a_saved_policy_in_dyn_conveyor(tmp_path):
         capture_output=True,
         text=True,
         timeout=300,
-        env={**os.environ, "MUJOCO_GL": "egl"},
+        env={k: v for k, v in os.environ.items() if k != "MUJOCO_GL"},  # the plugin must pick EGL itself
     )
     log = result.stdout + result.stderr
     assert result.returncode == 0, log[-3000:]

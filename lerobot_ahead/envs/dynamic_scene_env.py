@@ -40,6 +40,7 @@ from lerobot_ahead.sim.scene_builder import CAMERA_NAME, KEY_LIGHT_NAME, SceneBu
 
 CONTROL_HZ = 30
 SUBSTEPS = 16  # physics at 480 Hz
+CONTACT_CHECK_EVERY = 4  # substeps between first-contact checks (8 ms; a soft contact lasts longer)
 ACTION_LOW = np.array([0.15, -0.6, 0.0, -math.pi, 0.0], dtype=np.float32)
 ACTION_HIGH = np.array([0.85, 0.6, 0.6, math.pi, 1.0], dtype=np.float32)
 STATE_DIM = 12
@@ -189,7 +190,8 @@ class DynamicSceneEnv(gym.Env):
                 finger = self.gripper.step(float(command[4]), self.model.opt.timestep)
                 self.data.ctrl[self._finger_act] = finger
                 mujoco.mj_step(self.model, self.data)
-                self.success_tracker.on_substep(self.data, self.data.time)
+                if (substep + k) % CONTACT_CHECK_EVERY == 0:
+                    self.success_tracker.on_substep(self.data, self.data.time)
             substep += n_sub
         success = self.success_tracker.update(self.data, self.data.time, self.control_dt)
         failed = self.success_tracker.failed or self.scene.out_of_workspace(self.data)

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # osmesa and glfw fail headless here; EGL renders on the CPU
-
 from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv
 from lerobot_ahead.envs.scenes import SCENES
 

@@ -141,7 +141,8 @@ class StopBallSuccess:
         self.model = model
         self.ball_body = ball_body
         self.ball_dof_adr = ball_dof_adr
-        self.gripper_bodies = [model.body(HAND_BODY).id] + [model.body(n).id for n in FINGER_BODIES]
+        self.is_gripper_body = np.zeros(model.nbody, dtype=bool)
+        self.is_gripper_body[[model.body(HAND_BODY).id] + [model.body(n).id for n in FINGER_BODIES]] = True
         self.contact_time_s: float | None = None
         self.speed_before_contact = 0.0
         self._last_speed = 0.0
@@ -152,7 +153,7 @@ class StopBallSuccess:
         """Catch the first contact at physics resolution (a bounce can be shorter than a control step)."""
         if (
             self.contact_time_s is None
-            and np.isin(bodies_touching(self.model, data, self.ball_body), self.gripper_bodies).any()
+            and self.is_gripper_body[bodies_touching(self.model, data, self.ball_body)].any()
         ):
             self.contact_time_s = time_s
             self.speed_before_contact = self._last_speed

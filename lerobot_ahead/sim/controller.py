@@ -191,9 +191,9 @@ class GripperReference:
 
     def step(self, command: float, dt: float) -> float:
         """Command in [0, 1] (0 open, 1 closed); returns the per-finger position reference [m]."""
-        target = (1.0 - float(np.clip(command, 0.0, 1.0))) * self.limits.gripper_width_max_m
+        target = (1.0 - min(max(command, 0.0), 1.0)) * self.limits.gripper_width_max_m
         max_change = self.limits.gripper_speed_m_s * dt
-        self.width += float(np.clip(target - self.width, -max_change, max_change))
+        self.width += min(max(target - self.width, -max_change), max_change)  # plain floats: runs per substep
         return self.width / 2
 
 

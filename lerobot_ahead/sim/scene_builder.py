@@ -50,8 +50,8 @@ class Prop:
 class CameraPose:
     """A look-at camera in the world (robot base) frame."""
 
-    position: tuple[float, float, float] = (1.05, 0.42, 0.82)
-    target: tuple[float, float, float] = (0.4, 0.0, 0.17)
+    position: tuple[float, float, float] = (1.2, 0.45, 0.9)
+    target: tuple[float, float, float] = (0.38, 0.0, 0.22)
     fovy_deg: float = 60.0
 
 
@@ -106,7 +106,7 @@ class SceneBuilder:
   <option timestep="{self.timestep_s}" integrator="implicitfast" cone="elliptic" impratio="5"/>
   <visual>
     <global offwidth="{self.image_size}" offheight="{self.image_size}"/>
-    <quality offsamples="0" shadowsize="0" numslices="16" numstacks="6" numquads="1"/>
+    <quality offsamples="0" shadowsize="0" numslices="10" numstacks="3" numquads="1"/>
     <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
   </visual>
   <asset>

@@ -25,6 +25,7 @@ from lerobot_ahead.sim.scene_builder import OBJECT_COLLISION, Prop, SceneBuilder
 BALL_RADIUS_M = 0.032
 BOARD_HALF_LENGTH_M = 0.6
 BOARD_HALF_THICKNESS_M = 0.005
+BOARD_LIFT_M = 0.004  # the board's surface sits this far above the table (no coplanar faces to flicker)
 SLOPE_RANGE_RAD = (math.radians(5), math.radians(15))
 HEADING_JITTER_RAD = math.radians(15)
 GRAVITY_M_S2 = 9.81
@@ -76,7 +77,7 @@ class RollingBallScene(DynamicScene):
         heading = float(rng.uniform(-HEADING_JITTER_RAD, HEADING_JITTER_RAD)) + float(rng.choice([0.5, -0.5])) * math.pi
         slope = float(rng.uniform(*SLOPE_RANGE_RAD)) if regime is Regime.ACCELERATE else 0.0
         start = float(rng.uniform(-0.45, -0.35)) if speed_m_s > 0 else float(rng.uniform(-0.2, 0.2))
-        center = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.04, 0.04), 0.0])
+        center = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.04, 0.04), BOARD_LIFT_M])
         return RollingBallEpisode(center, heading, slope, start, speed_m_s)
 
     # ---------------------------------------------------------------------------- board geometry
@@ -106,7 +107,7 @@ class RollingBallScene(DynamicScene):
     def board_point(self, s: float) -> np.ndarray:
         """Point on the board surface at distance ``s`` along the roll direction from the centre.
 
-        The tilted board pivots about its downhill end, which stays on the table.
+        The tilted board pivots about its downhill end, which stays at the table.
         """
         assert self.episode is not None
         e = self.episode

@@ -1,0 +1,126 @@
+"""Scripted-expert success per scene, regime and speed (issue target: >= 95% in every cell).
+
+    .venv/bin/python benchmarks/expert_success.py [--episodes 100] [--workers 2] \\
+        [--out docs/benchmarks/expert_success.json] [--only dyn_conveyor]
+
+Cells: every scene x every regime it has x a speed grid over its range (the static scene at 0 with the
+constant regime, the nominal range in 5 cm/s steps, the conveyor's sweep to 40 cm/s), default 158 ms
+latency. Episode ``i`` of a cell uses
+env seed ``SEED_BASE + i``; these seeds are used for this measurement only. Reports the success rate
+with its binomial standard error. Resumable: cells already in the JSON are skipped (``--fresh`` to
+redo). Runs cells in parallel processes.
+"""
+
+import argparse
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+SEED_BASE = 500_000
+
+
+def speed_grid(env_type: str) -> list[float]:
+    from lerobot_ahead.envs.scenes import SCENES
+
+    spec = SCENES[env_type].spec
+    lo, hi = spec.nominal_speed_cm_s
+    top = spec.max_speed_cm_s if env_type == "dyn_conveyor" else hi
+    speeds = [lo + 5.0 * k for k in range(int((top - lo) // 5) + 1)]
+    if speeds[-1] < top:
+        speeds.append(top)
+    return ([0.0] if env_type != "dyn_rolling_ball" else []) + speeds
+
+
+def run_cell(env_type: str, regime: str, speed: float, episodes: int) -> dict:
+    from lerobot.envs.configs import EnvConfig
+
+    import lerobot_ahead  # noqa: F401
+    from lerobot_ahead.scripts.drivers import ExpertDriver
+
+    cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
+    driver = ExpertDriver(cfg)
+    start, successes, steps = time.perf_counter(), 0, 0
+    for i in range(episodes):
+        observation, _ = driver.reset(SEED_BASE + i)
+        done = False
+        while not done:
+            observation, _, terminated, truncated, info = driver.step(driver.act(observation))
+            done, steps = terminated or truncated, steps + 1
+        successes += bool(info["is_success"])
+    driver.close()
+    rate = successes / episodes
+    return {
+        "env": env_type,
+        "regime": regime,
+        "speed_cm_s": speed,
+        "episodes": episodes,
+        "successes": successes,
+        "pc_success": 100 * rate,
+        "stderr": 100 * math.sqrt(rate * (1 - rate) / episodes),
+        "latency_ms": cfg.latency_ms,
+        "steps": steps,
+        "wall_s": time.perf_counter() - start,
+    }
+
+
+def cell_key(row: dict) -> str:
+    return f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default="docs/benchmarks/expert_success.json")
+    parser.add_argument("--only", nargs="*", default=None, help="env types to run (default: all)")
+    parser.add_argument("--fresh", action="store_true")
+    args = parser.parse_args()
+
+    from lerobot_ahead.envs.scenes import SCENES
+
+    out = Path(args.out)
+    done = {} if args.fresh or not out.exists() else {cell_key(r): r for r in json.loads(out.read_text())["results"]}
+    cells = [
+        (e, r.value, s)
+        for e, scene in SCENES.items()
+        if not args.only or e in args.only
+        for r in scene.spec.regimes
+        for s in speed_grid(e)
+        if s > 0 or r.value == "constant"
+    ]
+    todo = [
+        c
+        for c in cells
+        if f"{c[0]}|{c[1]}|{c[2]:g}" not in done or done[f"{c[0]}|{c[1]}|{c[2]:g}"]["episodes"] != args.episodes
+    ]
+    print(f"{len(cells)} cells, {len(todo)} to run, {args.episodes} episodes each")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        futures = [pool.submit(run_cell, *c, args.episodes) for c in todo]
+        for future in as_completed(futures):
+            row = future.result()
+            done[cell_key(row)] = row
+            print(
+                f"{row['env']:<17} {row['regime']:<11} {row['speed_cm_s']:>5g} cm/s  "
+                f"{row['pc_success']:5.1f} ± {row['stderr']:.1f}%  ({row['wall_s']:.0f} s)",
+                flush=True,
+            )
+            meta = {"command": "python benchmarks/expert_success.py", "seed_base": SEED_BASE}
+            out.write_text(json.dumps({"meta": meta, "results": sorted(done.values(), key=cell_key)}, indent=2))
+    print(f"\n{'env':<17} {'regime':<11} {'speed':>6}  success")
+    for row in sorted(done.values(), key=lambda r: (r["env"], r["regime"], r["speed_cm_s"])):
+        flag = "" if row["pc_success"] >= 95 else "  < 95%"
+        print(
+            f"{row['env']:<17} {row['regime']:<11} {row['speed_cm_s']:>6g}  {row['pc_success']:5.1f} ± "
+            f"{row['stderr']:.1f}%{flag}"
+        )
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
