@@ -37,6 +37,8 @@ def test_records_resumes_and_reads_back(tmp_path):
     state = json.loads((root / STATE_FILE).read_text())
     assert state["kept"] == 2 and state["next_attempt"] >= 2
     assert np.isfinite(dataset.hf_dataset["action"][0].numpy()).all()
+    card = (root / "README.md").read_text()
+    assert "dyn_conveyor" in card and "2 episodes" in card and "privileged.patch_flow" in card
 
 
 def test_resume_with_another_env_config_is_refused(tmp_path):

@@ -21,6 +21,7 @@ features never reach a policy.
 
 import json
 import logging
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -38,6 +39,7 @@ from lerobot_ahead.envs.configs import CAMERA_KEY, DynamicSceneEnvConfig
 from lerobot_ahead.scripts.drivers import EpisodeDriver, make_driver
 
 STATE_FILE = "meta/lerobot_ahead_recording.json"
+CARD_TEMPLATE = Path(__file__).resolve().parents[2] / "datasets_cards" / "sim_expert.md"
 STATE_NAMES = ["tcp_x", "tcp_y", "tcp_z", "tcp_yaw", "gripper_width"] + [f"joint_{i}" for i in range(1, 8)]
 ACTION_NAMES = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
 
@@ -236,10 +238,31 @@ def record(cfg: SimRecordConfig) -> Path:
             state.kept,
             cfg.episodes,
         )
+    card = dataset_card(cfg, state)
+    (Path(dataset.root) / "README.md").write_text(card)
     logging.info("Wrote %d episodes to %s", state.kept, dataset.root)
     if cfg.dataset.push_to_hub:
-        dataset.push_to_hub()
+        dataset.push_to_hub(tags=["lerobot_ahead", "dynamic-manipulation", "mujoco"], dataset_description=card)
     return Path(dataset.root)
+
+
+def dataset_card(cfg: SimRecordConfig, state: RecordingState) -> str:
+    """The dataset card body from the repository's ``datasets_cards/sim_expert.md``."""
+    import lerobot_ahead
+
+    template = CARD_TEMPLATE.read_text()
+    driver = "the privileged scripted expert" if cfg.policy is None else f"the policy at {cfg.policy.pretrained_path}"
+    return template.format(
+        env_type=cfg.env.type,
+        driver=driver,
+        version=lerobot_ahead.__version__,
+        task=cfg.env.scene_spec_for_type().task_description,
+        env_config=json.dumps(state.env, sort_keys=True),
+        command="lerobot-ahead-sim-record " + " ".join(sys.argv[1:]),
+        kept=state.kept,
+        attempts=state.next_attempt,
+        kept_policy="failed episodes kept" if cfg.keep_failed else "only successful episodes kept",
+    )
 
 
 @parser.wrap()

@@ -1,0 +1,23 @@
+"""Every config file in configs/ parses into the CLI's config class."""
+
+import sys
+from pathlib import Path
+
+import pytest
+from lerobot.configs import parser
+
+from lerobot_ahead.scripts.sim_record import SimRecordConfig
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.mark.parametrize("path", sorted((CONFIGS / "sim_record").glob("*.yaml")), ids=lambda p: p.name)
+def test_sim_record_configs_parse(path, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["lerobot-ahead-sim-record", f"--config_path={path}"])
+
+    @parser.wrap()
+    def parse(cfg: SimRecordConfig) -> SimRecordConfig:
+        return cfg
+
+    cfg = parse()
+    assert cfg.env.type in path.name and cfg.dataset.repo_id.startswith("local/")
