@@ -71,6 +71,29 @@ def look_at_quaternion(position: np.ndarray, target: np.ndarray) -> np.ndarray:
     return quat
 
 
+@dataclass(frozen=True)
+class RobotMjcf:
+    """The robot's part of a scene: body tree (rooted at ``base_body``), actuators, contact rules.
+
+    ``body_xml`` may contain the placeholder ``{hand_attachments}`` where attachments go.
+    """
+
+    body_xml: str
+    actuator_xml: str
+    contact_xml: str
+    base_body: str
+
+
+def panda_mjcf(limits: PandaLimits) -> RobotMjcf:
+    """The Franka Panda of the simulated benchmark (paper Appendix B)."""
+    return RobotMjcf(
+        body_xml=panda_body_xml(limits, (0.0, 0.0, TABLE_TOP_Z), "{hand_attachments}"),
+        actuator_xml=panda_actuator_xml(limits),
+        contact_xml=panda_contact_exclusions(),
+        base_body="panda_link0",
+    )
+
+
 @dataclass
 class SceneBuilder:
     """Builds the MJCF of one scene and compiles it.
@@ -85,6 +108,7 @@ class SceneBuilder:
     camera: CameraPose = field(default_factory=CameraPose)
     props: list[Prop] = field(default_factory=list)
     hand_attachments: list[str] = field(default_factory=list)
+    robot: RobotMjcf | None = None  # default: the Panda with ``limits``
 
     def add(self, prop: Prop) -> SceneBuilder:
         if any(p.name == prop.name for p in self.props):
@@ -98,6 +122,8 @@ class SceneBuilder:
         return self
 
     def to_xml(self) -> str:
+        robot = self.robot or panda_mjcf(self.limits)
+        robot_body = robot.body_xml.replace("{hand_attachments}", "".join(self.hand_attachments))
         cam_quat = look_at_quaternion(np.array(self.camera.position), np.array(self.camera.target))
         props = self.props
         return f"""
@@ -120,16 +146,16 @@ class SceneBuilder:
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" rgba="0.30 0.31 0.34 1" {OBJECT_COLLISION}/>
     <geom name="table" type="box" size="0.75 0.9 0.02" pos="0.45 0 -0.02" rgba="0.62 0.52 0.40 1"
       friction="0.6 0.005 0.0001" {OBJECT_COLLISION}/>
-    {panda_body_xml(self.limits, (0.0, 0.0, TABLE_TOP_Z), "".join(self.hand_attachments))}
+    {robot_body}
     {"".join(p.body_xml for p in props)}
   </worldbody>
   <actuator>
-    {panda_actuator_xml(self.limits)}
+    {robot.actuator_xml}
     {"".join(p.actuator_xml for p in props)}
   </actuator>
   <contact>
-    {panda_contact_exclusions()}
-    <exclude body1="world" body2="panda_link0"/>
+    {robot.contact_xml}
+    <exclude body1="world" body2="{robot.base_body}"/>
     {"".join(p.contact_xml for p in props)}
   </contact>
 </mujoco>
