@@ -118,6 +118,7 @@ class DynamicSceneEnv(gym.Env):
         self._want_flow = ground_truth_flow
         self._flow_capture: Any = None
         self._patch_flow: np.ndarray | None = None
+        self._dense_flow: np.ndarray | None = None
         self.success_tracker: Any = None
         self.episode_params: Any = None
 
@@ -225,6 +226,7 @@ class DynamicSceneEnv(gym.Env):
             flow = np.zeros((self.image_size, self.image_size, 2), np.float32)
         else:
             flow = gtf.ground_truth_flow(self._flow_capture, self.model, self.data, CAMERA_NAME)
+        self._dense_flow = flow
         self._patch_flow = gtf.pool_flow_to_patches(flow, 16)
         self._flow_capture = gtf.capture_frame(self.model, self.data, self._renderer, CAMERA_NAME)
 
@@ -267,3 +269,9 @@ class DynamicSceneEnv(gym.Env):
         if not self._want_flow or self._patch_flow is None:
             raise RuntimeError("Create the env with ground_truth_flow=True to read the ground-truth flow.")
         return self._patch_flow
+
+    def ground_truth_dense_flow(self) -> np.ndarray:
+        """Privileged: the per-pixel true optical flow (H, W, 2) [px] behind :meth:`ground_truth_patch_flow`."""
+        if not self._want_flow or self._dense_flow is None:
+            raise RuntimeError("Create the env with ground_truth_flow=True to read the ground-truth flow.")
+        return self._dense_flow
