@@ -1,0 +1,80 @@
+"""The embedded `minivla` behind :class:`FrozenVLABackbone` (paper Section 3).
+
+Loads a `minivla` checkpoint (local folder or Hub repo id, through LeRobot's ``from_pretrained``),
+freezes it, and exposes its patch encoder, instruction encoder and action decoder. Actions are in the
+policy's normalized space; the checkpoint's own post-processor unnormalizes them, as it does for the
+unwrapped policy.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from lerobot_ahead.backbones.interface import (
+    BackboneError,
+    BackboneReference,
+    FrozenVLABackbone,
+    InstructionEmbedding,
+    freeze,
+)
+from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+
+
+class MiniVLABackbone(FrozenVLABackbone):
+    """A frozen `minivla` policy as a backbone."""
+
+    def __init__(self, policy: MiniVLAPolicy, reference: BackboneReference) -> None:
+        super().__init__()
+        self.policy = freeze(policy)
+        self._reference = reference
+        self.grid = policy.model.grid
+        self.token_dim = policy.config.dim_model
+        self.action_dim = policy.config.action_feature.shape[0]
+        self.chunk_size = policy.config.chunk_size
+
+    @classmethod
+    def from_pretrained(cls, path: str, revision: str | None = None) -> MiniVLABackbone:
+        from lerobot.configs.policies import PreTrainedConfig
+
+        local = Path(path)
+        if local.exists() and not (local / "config.json").exists():
+            raise BackboneError(f"{path} has no config.json: point at a folder written by save_pretrained")
+        try:
+            config = PreTrainedConfig.from_pretrained(path, revision=revision)
+        except Exception as err:
+            raise BackboneError(
+                f"Could not load a backbone config from {path!r} ({err}). Give a local minivla checkpoint "
+                "folder (e.g. checkpoints/minivla_static) or a Hub repo id that is in the local HF cache."
+            ) from err
+        if config.type != "minivla":
+            raise BackboneError(f"{path} is a {config.type!r} checkpoint; this adapter loads 'minivla' checkpoints")
+        policy = MiniVLAPolicy.from_pretrained(path, revision=revision)
+        return cls(policy, BackboneReference("minivla", str(path), revision))
+
+    def reference(self) -> BackboneReference:
+        return self._reference
+
+    def preprocess_images(self, images: torch.Tensor) -> torch.Tensor:
+        return self.policy.model.preprocess_images(images)
+
+    @torch.no_grad()
+    def encode_patches(self, images: torch.Tensor) -> torch.Tensor:
+        return self.policy.model.encode_patches(images)
+
+    def encode_instruction(self, instructions: list[str]) -> InstructionEmbedding:
+        return self.policy.encode_instruction(instructions)
+
+    @torch.no_grad()
+    def decode_actions(
+        self, patch_tokens: torch.Tensor, instruction: InstructionEmbedding, state: torch.Tensor | None
+    ) -> torch.Tensor:
+        if state is None:
+            raise BackboneError("minivla decodes from proprioception too: pass the normalized observation.state")
+        if patch_tokens.shape[1:] != (self.grid.num_patches, self.token_dim):
+            raise BackboneError(
+                f"minivla decodes a ({self.grid.num_patches}, {self.token_dim}) token grid; got "
+                f"{tuple(patch_tokens.shape[1:])}"
+            )
+        return self.policy.model.decode_actions(patch_tokens, instruction, state)

@@ -1,0 +1,122 @@
+"""Configuration of `minivla`, the embedded OpenVLA-shaped VLA (`--policy.type=minivla`).
+
+Paper: Section 3 and Appendix A (AHEAD wraps a frozen OpenVLA: 224x224 input, 16x16 patches, N = 196
+patch tokens; OpenVLA-OFT-style parallel decoding of an action chunk). `minivla` has that shape at
+a size that trains on a 2-core CPU: a ViT-style patch encoder, the frozen MiniLM instruction encoder
+(:mod:`lerobot_ahead.backbones.text_encoder`), and a parallel action decoder whose learned action
+queries attend to [instruction tokens, patch tokens, proprioception]. The decoder sees the scene only
+through the patch tokens, so predicted future tokens change where the arm goes.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
+
+
+@PreTrainedConfig.register_subclass("minivla")
+@dataclass
+class MiniVLAConfig(PreTrainedConfig):
+    """Attributes:
+    image_size: square input side (OpenVLA: 224).
+    patch_size: ViT patch side (OpenVLA: 16, giving 14x14 = 196 tokens).
+    dim_model: token width d (OpenVLA's is 4096; 128 keeps CPU training within an hour).
+    n_heads, dim_feedforward, n_encoder_layers, n_decoder_layers: transformer sizes.
+    chunk_size: actions decoded in parallel per query (OpenVLA-OFT: K = 8).
+    n_action_steps: actions executed per query (1 = closed loop, re-query every step:
+        the paper's "Retargeting VLA"; chunk_size = open-loop chunk execution).
+    dropout: in encoder and decoder during training.
+    optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
+    """
+
+    # Input / output structure
+    n_obs_steps: int = 1
+    chunk_size: int = 8
+    n_action_steps: int = 1
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,  # images are normalized inside the model, as OpenVLA's processor does
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+
+    # Architecture
+    image_size: int = 224
+    patch_size: int = 16
+    dim_model: int = 128
+    n_heads: int = 4
+    dim_feedforward: int = 384
+    n_encoder_layers: int = 4
+    n_decoder_layers: int = 2
+    dropout: float = 0.1
+
+    # Training preset
+    optimizer_lr: float = 3e-4
+    optimizer_weight_decay: float = 1e-4
+    optimizer_grad_clip_norm: float = 1.0
+    scheduler_warmup_steps: int = 500
+    scheduler_decay_steps: int = 20_000
+    scheduler_decay_lr: float = 1e-5
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.image_size % self.patch_size:
+            raise ValueError(
+                f"--policy.image_size={self.image_size} must be a multiple of --policy.patch_size={self.patch_size}"
+            )
+        if self.dim_model % self.n_heads:
+            raise ValueError(
+                f"--policy.dim_model={self.dim_model} must be divisible by --policy.n_heads={self.n_heads}"
+            )
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(
+                f"--policy.n_action_steps={self.n_action_steps} must be in [1, chunk_size={self.chunk_size}]"
+            )
+        if self.n_obs_steps != 1:
+            raise ValueError(f"--policy.n_obs_steps={self.n_obs_steps}: minivla reads one frame (use 1)")
+
+    def validate_features(self) -> None:
+        if len(self.image_features) != 1:
+            raise ValueError(
+                f"minivla reads exactly one camera (the fixed third-person view); got image features "
+                f"{list(self.image_features)}. Drop or rename the others with --rename_map."
+            )
+        (image,) = self.image_features.values()
+        if tuple(image.shape[-2:]) != (self.image_size, self.image_size):
+            raise ValueError(
+                f"minivla expects {self.image_size}x{self.image_size} images; the dataset/env provides "
+                f"{tuple(image.shape)}. Record at 224x224 (--env.image_size=224) or set --policy.image_size."
+            )
+        if self.action_feature is None:
+            raise ValueError("minivla needs an `action` feature in the dataset")
+
+    @property
+    def num_patches(self) -> int:
+        return (self.image_size // self.patch_size) ** 2
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay, grad_clip_norm=self.optimizer_grad_clip_norm
+        )
+
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig:
+        return CosineDecayWithWarmupSchedulerConfig(
+            peak_lr=self.optimizer_lr,
+            decay_lr=self.scheduler_decay_lr,
+            num_warmup_steps=self.scheduler_warmup_steps,
+            num_decay_steps=self.scheduler_decay_steps,
+        )
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> list[int]:
+        return list(range(self.chunk_size))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

@@ -1,0 +1,139 @@
+"""`minivla`: a small OpenVLA-shaped VLA trained with `lerobot-train` (see configuration_minivla).
+
+Paper: Section 3 (the frozen VLA's vision encoder ``phi``, language encoder and action decoder
+``pi``) and the OpenVLA-OFT parallel decoding the paper's latency table assumes. The three parts are
+separate methods (:meth:`MiniVLA.encode_patches`, the frozen instruction encoder,
+:meth:`MiniVLA.decode_actions`) so AHEAD can decode from predicted tokens; the policy's own forward
+is exactly ``decode_actions(encode_patches(image), ...)``, which is what makes the splice identity
+hold bit for bit.
+"""
+
+from collections import deque
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION, OBS_STATE
+from torch import Tensor, nn
+
+from lerobot_ahead.backbones.interface import InstructionEmbedding, PatchGrid, check_images
+from lerobot_ahead.backbones.text_encoder import MINILM_DIM, FrozenSentenceEncoder
+from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
+from lerobot_ahead.policies.minivla.transformer import Block
+
+IMAGE_MEAN, IMAGE_STD = 0.5, 0.5
+
+
+def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
+    return nn.ModuleList(
+        Block(config.dim_model, config.n_heads, config.dim_feedforward, config.dropout, cross) for _ in range(n)
+    )
+
+
+class MiniVLA(nn.Module):
+    """ViT-style patch encoder + parallel action decoder over [instruction, patches, state]."""
+
+    def __init__(self, config: MiniVLAConfig, state_dim: int, action_dim: int) -> None:
+        super().__init__()
+        d, side = config.dim_model, config.image_size // config.patch_size
+        self.grid = PatchGrid(side, side, config.patch_size, (config.image_size, config.image_size))
+        self.patch_embed = nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
+        self.row_embed = nn.Parameter(torch.randn(side, 1, d) * 0.02)  # learnable 2-D position embedding
+        self.col_embed = nn.Parameter(torch.randn(1, side, d) * 0.02)
+        self.encoder = _blocks(config, config.n_encoder_layers, cross=False)
+        self.encoder_norm = nn.LayerNorm(d)
+        self.instruction_proj = nn.Linear(MINILM_DIM, d)
+        self.state_proj = nn.Linear(state_dim, d)
+        self.source_embed = nn.Embedding(3, d)  # 0 instruction, 1 patch, 2 state
+        self.action_queries = nn.Parameter(torch.randn(1, config.chunk_size, d) * 0.02)
+        self.decoder = _blocks(config, config.n_decoder_layers, cross=True)
+        self.decoder_norm = nn.LayerNorm(d)
+        self.action_head = nn.Linear(d, action_dim)
+
+    def preprocess_images(self, images: Tensor) -> Tensor:
+        check_images(images, self.grid, "minivla")
+        return (images - IMAGE_MEAN) / IMAGE_STD
+
+    def encode_patches(self, pixels: Tensor) -> Tensor:
+        """(B, 3, 224, 224) preprocessed -> patch tokens (B, 196, d), row-major."""
+        x = self.patch_embed(pixels)  # (B, d, 14, 14)
+        x = x.permute(0, 2, 3, 1) + self.row_embed + self.col_embed  # (B, 14, 14, d)
+        x = x.flatten(1, 2)  # (B, N, d)
+        for block in self.encoder:
+            x = block(x)
+        return self.encoder_norm(x)
+
+    def decode_actions(self, patch_tokens: Tensor, instruction: InstructionEmbedding, state: Tensor) -> Tensor:
+        """Patch tokens (B, N, d), instruction, normalized state (B, S) -> normalized chunk (B, K, A)."""
+        batch = patch_tokens.shape[0]
+        device = patch_tokens.device
+        words = self.instruction_proj(instruction.tokens.to(device)) + self.source_embed.weight[0]
+        patches = patch_tokens + self.source_embed.weight[1]
+        proprio = (self.state_proj(state) + self.source_embed.weight[2]).unsqueeze(1)
+        memory = torch.cat([words, patches, proprio], dim=1)  # (B, L + N + 1, d)
+        keep = torch.cat(
+            [instruction.mask.to(device), torch.ones(batch, patches.shape[1] + 1, dtype=torch.bool, device=device)],
+            dim=1,
+        )
+        out = self.action_queries.expand(batch, -1, -1)
+        for block in self.decoder:
+            out = block(out, memory, keep)
+        return self.action_head(self.decoder_norm(out))  # (B, K, A)
+
+
+class MiniVLAPolicy(PreTrainedPolicy):
+    """LeRobot policy around :class:`MiniVLA`; the frozen instruction encoder is not in its state dict."""
+
+    config_class = MiniVLAConfig
+    name = "minivla"
+
+    def __init__(self, config: MiniVLAConfig, **kwargs) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.image_key = next(iter(config.image_features))
+        self.model = MiniVLA(config, config.robot_state_feature.shape[0], config.action_feature.shape[0])
+        # Kept out of the module registry: never saved, never in the optimizer, moved by _apply below.
+        object.__setattr__(self, "text_encoder", FrozenSentenceEncoder())
+        self.reset()
+
+    def _apply(self, fn, *args, **kwargs):
+        super()._apply(fn, *args, **kwargs)
+        self.text_encoder._apply(fn, *args, **kwargs)
+        return self
+
+    def get_optim_params(self) -> dict:
+        return self.model.parameters()
+
+    def reset(self) -> None:
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.n_action_steps)
+
+    def encode_instruction(self, instructions: list[str]) -> InstructionEmbedding:
+        return self.text_encoder(instructions, device=self.config.device or "cpu")
+
+    def _chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        images = self.model.preprocess_images(batch[self.image_key])
+        tasks = batch["task"]
+        instructions = [tasks] * images.shape[0] if isinstance(tasks, str) else list(tasks)
+        instruction = self.encode_instruction(instructions)
+        return self.model.decode_actions(self.model.encode_patches(images), instruction, batch[OBS_STATE])
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        self.eval()
+        return self._chunk(batch)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        self.eval()
+        if not self._action_queue:
+            chunk = self._chunk(batch)[:, : self.config.n_action_steps]  # (B, n, A)
+            self._action_queue.extend(chunk.transpose(0, 1))
+        return self._action_queue.popleft()
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        predicted = self._chunk(batch)  # (B, K, A)
+        error = F.l1_loss(predicted, batch[ACTION], reduction="none")
+        valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
+        loss = (error * valid).sum() / valid.expand_as(error).sum().clamp(min=1)
+        return loss, {"l1_loss": loss.item()}
