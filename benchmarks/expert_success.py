@@ -33,7 +33,7 @@ def speed_grid(env_type: str) -> list[float]:
     speeds = [lo + 5.0 * k for k in range(int((top - lo) // 5) + 1)]
     if speeds[-1] < top:
         speeds.append(top)
-    return ([0.0] if env_type != "dyn_rolling_ball" else []) + speeds
+    return [0.0, *speeds]
 
 
 def run_cell(env_type: str, regime: str, speed: float, episodes: int) -> dict:

@@ -132,10 +132,17 @@ class StopBallSuccess:
     after its first contact with the gripper. Measured as: within ``window_s`` after the first
     contact, the speed falls below ``drop_ratio`` times the speed just before it. A first contact
     that does not slow the ball enough fails the episode.
+
+    The static variant (``--env.speed_cm_s=0``, used to train and check the frozen VLA; the paper is
+    silent on it): a resting ball cannot slow down, so there the gripper must reach the ball and keep
+    it in place: after first contact its speed stays below ``static_max_speed`` for ``static_hold_s``.
     """
 
     window_s = 1.0
     drop_ratio = 0.5
+    static_speed = 0.02  # m/s: below this just before contact, the ball counts as resting
+    static_max_speed = 0.05
+    static_hold_s = 0.5
 
     def __init__(self, model: mujoco.MjModel, ball_body: int, ball_dof_adr: int) -> None:
         self.model = model
@@ -163,9 +170,13 @@ class StopBallSuccess:
         del dt
         ball_speed = float(np.linalg.norm(data.qvel[self.ball_dof_adr : self.ball_dof_adr + 3]))
         if self.contact_time_s is not None and not (self.succeeded or self.failed):
-            if ball_speed < self.drop_ratio * self.speed_before_contact:
+            since_contact = time_s - self.contact_time_s
+            if self.speed_before_contact < self.static_speed:  # static variant
+                self.failed = ball_speed > self.static_max_speed
+                self.succeeded = not self.failed and since_contact >= self.static_hold_s
+            elif ball_speed < self.drop_ratio * self.speed_before_contact:
                 self.succeeded = True
-            elif time_s - self.contact_time_s > self.window_s:
+            elif since_contact > self.window_s:
                 self.failed = True
         self._last_speed = ball_speed
         return self.succeeded
