@@ -21,3 +21,19 @@ def test_sim_record_configs_parse(path, monkeypatch):
 
     cfg = parse()
     assert cfg.env.type in path.name and cfg.dataset.repo_id.startswith("local/")
+
+
+@pytest.mark.parametrize("path", sorted((CONFIGS / "minivla").glob("*.yaml")), ids=lambda p: p.name)
+def test_train_configs_parse(path, monkeypatch):
+    from lerobot.configs.train import TrainPipelineConfig
+
+    import lerobot_ahead  # noqa: F401  (registers the policy type)
+
+    monkeypatch.setattr(sys, "argv", ["lerobot-train", f"--config_path={path}"])
+
+    @parser.wrap()
+    def parse(cfg: TrainPipelineConfig) -> TrainPipelineConfig:
+        return cfg
+
+    cfg = parse()
+    assert cfg.policy.type == "minivla" and cfg.steps > 0

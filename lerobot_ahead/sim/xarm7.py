@@ -24,9 +24,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
-from lerobot_ahead.sim.scene_builder import TABLE_TOP_Z, RobotMjcf
+from lerobot_ahead.sim.scene_builder import TABLE_TOP_Z, CameraPose, RobotMjcf
 
 # (a [m], d [m], alpha [rad]) of joints 1..7, UFACTORY's modified DH table (row i: a_{i-1}, d_i, alpha_{i-1}).
 XARM7_MDH: tuple[tuple[float, float, float], ...] = (
@@ -62,6 +63,10 @@ NET_BODY = "xarm_net"
 ARM_RGBA = "0.88 0.88 0.9 1"
 JOINT_RGBA = "0.2 0.2 0.22 1"
 ROBOT_GEOM = 'contype="2" conaffinity="1"'  # collides with the world and objects, not with itself
+
+# Appendix B "Camera": a RealSense D435 on a tripod about 1.2 m from the robot base, looking at the
+# workspace in front of the robot (here front-left of the base, 1.2 m away horizontally).
+LAB_CAMERA = CameraPose(position=(1.0, 0.66, 0.62), target=(0.45, 0.0, 0.15), fovy_deg=55.0)
 
 # A ready pose in front of the base with the gripper pointing down: TCP at (0.40, 0.00, 0.30) m,
 # roll = 180 deg, pitch = yaw = 0 (solved once with the twin's IK; a test checks it).
@@ -176,6 +181,12 @@ def xarm7_contact_exclusions() -> str:
     return "".join(f'<exclude body1="{a}" body2="{b}"/>' for a, b in pairs)
 
 
+def robot_body_ids(model: mujoco.MjModel) -> list[int]:
+    """Ids of the xArm's bodies (its base and everything below it) in a compiled scene."""
+    base = model.body(BASE_BODY).id
+    return [b for b in range(model.nbody) if model.body_rootid[b] == base]
+
+
 def xarm7_mjcf(limits: XArm7Limits | None = None) -> RobotMjcf:
     """The xArm 7 for :class:`~lerobot_ahead.sim.scene_builder.SceneBuilder` (``robot=``)."""
     limits = limits or XArm7Limits()
@@ -226,8 +237,6 @@ def net_attachment_xml(segments: int = 12) -> str:
     The walls are 1.5 cm thick so a ball at launcher speed (~6 m/s, 1.25 cm per physics step) cannot
     pass through them between two steps.
     """
-    import mujoco
-
     center, rotation = net_frame()
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, rotation.flatten())

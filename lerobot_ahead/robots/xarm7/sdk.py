@@ -7,7 +7,8 @@ A backend is a factory `ip -> XArmSDK` registered under a name; the config field
 
 - `"xarm"`: the real `XArmAPI`, connected to the controller over TCP (the default).
 - `"scripted"`: `ScriptedXArmAPI`, a recording stand-in for tests and dry runs (no motion).
-- a MuJoCo twin of the arm registers itself here later with `register_sdk_backend`.
+- `"mujoco"`: `mujoco_sdk.MujocoXArmAPI` on a MuJoCo twin of the arm and a lab task scene
+  (`--robot.ip` names the twin and its options, see `mujoco_sdk`).
 
 Conventions at the seam are the SDK's own, so a twin can copy them from UFACTORY's docs:
 
@@ -138,6 +139,7 @@ def connect_xarm_api(ip: str) -> XArmSDK:
 _BACKENDS: dict[str, SdkFactory | str] = {
     "xarm": connect_xarm_api,
     "scripted": "lerobot_ahead.robots.xarm7.scripted_sdk:ScriptedXArmAPI",
+    "mujoco": "lerobot_ahead.robots.xarm7.mujoco_sdk:connect_twin",
 }
 
 

@@ -1,0 +1,30 @@
+# Train the embedded VLA `minivla` on static-scene expert demonstrations only (paper Section 3: the
+# frozen VLA grasps well when the world holds still and knows nothing about motion).
+# Data: bash scripts/make_static_vla_data.sh   (4 scenes x 200 episodes, merged)
+# Run:  lerobot-train --config_path=configs/minivla/train_static.yaml
+# Budget: about an hour on a 2-core CPU.
+dataset:
+  repo_id: local/static_expert_4scenes
+  root: data/static_expert_4scenes
+policy:
+  type: minivla
+  device: cpu
+  push_to_hub: false
+  chunk_size: 8
+  n_action_steps: 1
+  dim_model: 128
+  n_encoder_layers: 4
+  n_decoder_layers: 2
+  scheduler_warmup_steps: 200
+  scheduler_decay_steps: 3000
+output_dir: outputs/train/minivla_static
+job_name: minivla_static
+steps: 3000
+batch_size: 32
+num_workers: 2
+seed: 1000
+log_freq: 50
+save_freq: 1000
+
+wandb:
+  enable: false
