@@ -25,7 +25,7 @@ Choices, documented here because the paper is written for OpenVLA:
 - Flow-matching noise. SmolVLA samples fresh noise per call; :meth:`decode_actions` takes an optional
   ``noise`` ``(B, chunk_size, max_action_dim)`` so a caller can fix it (the splice identity does).
 - Gradients flow from actions back to the given tokens (to train AHEAD's alignment layer through the
-  frozen decoder, Section 4.4); SmolVLA's own parameters never require gradients.
+  frozen decoder, appendix "Feature Alignment Layer"); SmolVLA's own parameters never require gradients.
 - The SmolVLA policy is kept out of the module registry: this backbone's ``state_dict`` is empty, so a
   wrapper's checkpoint never holds SmolVLA weights and its ``load_state_dict`` (strict or not) cannot
   overwrite them. ``.to()``/``.cuda()`` still reach it (``_apply``). Tokens come back float32; they are
@@ -247,7 +247,7 @@ class SmolVLABackbone(FrozenVLABackbone):
             state = self.policy._pi_aloha_decode_state(state.clone())
         padded_state = self.policy.prepare_state({OBS_STATE: state})
         dtype = next(self.vlm.get_vlm_model().connector.parameters()).dtype
-        images = [patch_tokens.to(dtype) * 1.0001]
+        images = [patch_tokens.to(dtype)]
         masks = [torch.ones(batch, dtype=torch.bool, device=patch_tokens.device)]
         for _ in range(config.empty_cameras):  # the blank slots SmolVLA adds for absent cameras
             with torch.no_grad():
