@@ -51,4 +51,4 @@ def test_lerobot_record_with_kinesthetic_teaching_writes_a_dataset(tmp_path: Pat
     assert info["robot_type"] == "xarm7" and info["total_frames"] > 0
     names = info["features"]["action"]["names"]
     assert names == [f"joint_{i}.pos" for i in range(1, 8)] + ["gripper.pos"]
-    assert "ee.x" in info["features"]["observation.state"]["names"]
+    assert "ee.x.pos" in info["features"]["observation.state"]["names"]

@@ -146,10 +146,10 @@ def test_observation_converts_mm_to_m_and_reads_radians(tmp_path):
     observation = robot.get_observation()
     assert [observation[k] for k in JOINT_KEYS] == pytest.approx(q.tolist())
     x_mm, y_mm, z_mm = sdk.pose[:3]
-    assert [observation["ee.x"], observation["ee.y"], observation["ee.z"]] == pytest.approx(
+    assert [observation["ee.x.pos"], observation["ee.y.pos"], observation["ee.z.pos"]] == pytest.approx(
         [x_mm / 1000, y_mm / 1000, z_mm / 1000]
     )
-    assert observation["ee.yaw"] == pytest.approx(q[6])
+    assert observation["ee.yaw.pos"] == pytest.approx(q[6])
     assert observation["gripper.pos"] == pytest.approx(0.5)
     assert observation["front"].shape == (224, 224, 3) and observation["front"].dtype == np.uint8
     assert all(kw.get("is_radian") is True for _, kw in sdk.calls_to("get_servo_angle"))
@@ -182,7 +182,7 @@ def test_workspace_clip_moves_an_outside_target_onto_the_box(tmp_path):
     robot, sdk = make_robot(tmp_path, control_mode="ee", **SMALL_BOX, **NO_CAPS)
     robot.connect()
     sent = robot.send_action(ee_action([0.4, 0.0, 0.3, 0.0, 0.0, 0.0]))
-    assert sent["ee.z"] == pytest.approx(0.16) and sdk.pose[2] == pytest.approx(160.0)
+    assert sent["ee.z.pos"] == pytest.approx(0.16) and sdk.pose[2] == pytest.approx(160.0)
     assert [e.guard for e in robot.last_guard_events] == ["workspace_clip"]
 
 
@@ -190,12 +190,12 @@ def test_workspace_refuse_holds_and_still_lets_an_outside_arm_come_back(tmp_path
     robot, sdk = make_robot(tmp_path, control_mode="ee", workspace_policy="refuse", **SMALL_BOX, **NO_CAPS)
     robot.connect()
     sent = robot.send_action(ee_action([0.4, 0.0, 0.3, 0.0, 0.0, 0.0]))
-    assert sent["ee.z"] == pytest.approx(0.15) and sdk.pose[2] == pytest.approx(150.0)  # held
+    assert sent["ee.z.pos"] == pytest.approx(0.15) and sdk.pose[2] == pytest.approx(150.0)  # held
     assert robot.last_guard_events[-1].guard == "workspace_refuse"
     robot.config.workspace_max_m = (0.5, 0.2, 0.14)
     robot._box = robot.config.workspace_box()  # the arm (z = 0.15) is now outside the box
     sent = robot.send_action(ee_action([0.4, 0.0, 0.145, 0.0, 0.0, 0.0]))
-    assert sent["ee.z"] == pytest.approx(0.145)
+    assert sent["ee.z.pos"] == pytest.approx(0.145)
 
 
 def test_joint_targets_outside_the_box_are_refused_even_in_clip_mode(tmp_path):
@@ -226,7 +226,7 @@ def test_joint_limit_guard_halts_motion_towards_a_limit(tmp_path, control_mode):
     else:
         pose = sdk.pose / np.array([1000, 1000, 1000, 1, 1, 1])
         sent = robot.send_action(ee_action(np.add(pose, [0.01, 0, 0, 0, 0, 0])))  # IK: J2 +2.7 deg
-        assert sent["ee.x"] == pytest.approx(pose[0]) and sdk.joints[1] == pytest.approx(start[1])
+        assert sent["ee.x.pos"] == pytest.approx(pose[0]) and sdk.joints[1] == pytest.approx(start[1])
         assert robot.last_guard_events[-1].guard == "joint_limit"
 
 
@@ -237,8 +237,8 @@ def test_speed_and_acceleration_caps_ramp_the_end_effector(tmp_path):
     steps, x = [], sdk.pose[0] / 1000
     for _ in range(8):
         sent = robot.send_action(ee_action(far))
-        steps.append(sent["ee.x"] - x)
-        x = sent["ee.x"]
+        steps.append(sent["ee.x.pos"] - x)
+        x = sent["ee.x.pos"]
     dt, acc, speed = 1 / 30, robot.config.max_ee_acc_m_s2, robot.config.max_ee_speed_m_s
     assert steps[0] == pytest.approx(acc * dt * dt)
     assert all(b - a <= acc * dt * dt + 1e-9 for a, b in itertools.pairwise(steps))
@@ -250,7 +250,7 @@ def test_step_caps_for_translation_rotation_and_joints(tmp_path):
     robot, _ = make_robot(tmp_path, control_mode="ee", **{**NO_CAPS, "max_ee_step_m": 0.005})
     robot.connect()
     sent = robot.send_action(ee_action([0.42, 0.0, 0.15, 0.0, 0.0, 1.0]))
-    assert sent["ee.x"] == pytest.approx(0.405) and sent["ee.yaw"] == pytest.approx(0.1)
+    assert sent["ee.x.pos"] == pytest.approx(0.405) and sent["ee.yaw.pos"] == pytest.approx(0.1)
     assert {"motion_cap", "rotation_cap"} <= {e.guard for e in robot.last_guard_events}
 
     joint_robot, _ = make_robot(tmp_path, **{**NO_CAPS, "max_joint_step_rad": 0.1})

@@ -91,8 +91,8 @@ def test_backend_registry_resolves_names_and_lazy_strings():
     register_sdk_backend("test_twin", "lerobot_ahead.robots.xarm7.scripted_sdk:ScriptedXArmAPI")
     twin = resolve_sdk_backend("test_twin")("10.0.0.2")
     assert isinstance(twin, ScriptedXArmAPI) and twin.port == "10.0.0.2"
-    with pytest.raises(ValueError, match=r"Unknown xArm SDK backend 'mujoco'.*'scripted'"):
-        resolve_sdk_backend("mujoco")
+    with pytest.raises(ValueError, match=r"Unknown xArm SDK backend 'no_such_backend'.*'scripted'"):
+        resolve_sdk_backend("no_such_backend")
 
 
 def test_scripted_stand_in_follows_sdk_units_and_refusals():

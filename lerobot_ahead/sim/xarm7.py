@@ -65,8 +65,8 @@ JOINT_RGBA = "0.2 0.2 0.22 1"
 ROBOT_GEOM = 'contype="2" conaffinity="1"'  # collides with the world and objects, not with itself
 
 # Appendix B "Camera": a RealSense D435 on a tripod about 1.2 m from the robot base, looking at the
-# workspace in front of the robot (here front-left of the base, 1.2 m away horizontally).
-LAB_CAMERA = CameraPose(position=(1.0, 0.66, 0.62), target=(0.45, 0.0, 0.15), fovy_deg=55.0)
+# workspace in front of the robot: here 1.2 m from the base horizontally, slightly to its left, 0.75 m up.
+LAB_CAMERA = CameraPose(position=(1.15, 0.35, 0.75), target=(0.35, 0.0, 0.2), fovy_deg=58.0)
 
 # A ready pose in front of the base with the gripper pointing down: TCP at (0.40, 0.00, 0.30) m,
 # roll = 180 deg, pitch = yaw = 0 (solved once with the twin's IK; a test checks it).
@@ -78,9 +78,10 @@ class XArm7Limits:
     """Published limits of the xArm 7 and xArm Gripper, plus the twin's stated assumptions.
 
     Published: joint ranges and 180 deg/s joint speed (user manual), 0-85 mm gripper stroke,
-    172 mm gripper TCP offset. Assumed (no published figure): joint torque caps (the arm's rated
-    payload of 3.5 kg at full reach needs about 50 N m at J2), the gripper's force (30 N) and its
-    opening speed at the SDK's top speed of 5000 r/min (0.1 m/s, scaled linearly with the set speed).
+    172 mm gripper TCP offset. Assumed (no published figure): joint torque caps (the order of the
+    xArm 7's three joint sizes; gravity is compensated on the links, so the caps only limit how hard
+    the servos accelerate the arm and push on contacts), the gripper's force (30 N) and its opening
+    speed at the SDK's top speed of 5000 r/min (0.1 m/s, scaled linearly with the set speed).
     """
 
     q_min: tuple[float, ...] = tuple(math.radians(lo) for lo, _ in XARM7_JOINT_RANGES_DEG)
@@ -116,7 +117,7 @@ def _gripper_xml(limits: XArm7Limits, attachments: str) -> str:
         f'{ROBOT_GEOM} friction="1.5 0.02 0.002" solref="0.004 1" solimp="0.95 0.99 0.001"/></body>'
     )
     fingers = "".join(
-        finger.format(name=name, joint=joint, sign=sign, y=_fmt((sign * 0.007,)), z=_fmt((tcp - 0.005,)), rgba=JOINT_RGBA)
+        finger.format(name=name, joint=joint, sign=sign, y=sign * 0.007, z=_fmt((tcp - 0.005,)), rgba=JOINT_RGBA)
         for name, joint, sign in zip(FINGER_BODIES, FINGER_JOINT_NAMES, (1, -1), strict=True)
     )
     return (
@@ -140,9 +141,7 @@ def xarm7_body_xml(limits: XArm7Limits, base_pos: tuple[float, float, float], at
             f'actuatorfrcrange="{-limits.tau_max[i]} {limits.tau_max[i]}" damping="1" armature="0.05"/>'
             f'<geom type="cylinder" size="{radius} {radius * 0.9:.4f}" rgba="{JOINT_RGBA}" mass="0.01" {ROBOT_GEOM}/>'
         )
-        shape = (
-            f'type="capsule" fromto="0 0 0 {_fmt(child)}"' if np.linalg.norm(child) > 1e-6 else 'type="sphere"'
-        )
+        shape = f'type="capsule" fromto="0 0 0 {_fmt(child)}"' if np.linalg.norm(child) > 1e-6 else 'type="sphere"'
         inner += f'<geom {shape} size="{radius * 0.9:.4f}" rgba="{ARM_RGBA}" mass="{_LINK_MASS_KG[i]}" {ROBOT_GEOM}/>'
         closing += "</body>"
     return (

@@ -37,7 +37,7 @@ from lerobot_ahead.envs.xarm_tasks.props import (
     launcher_prop,
 )
 from lerobot_ahead.envs.xarm_tasks.task import Attachment, XArmTask, XArmTaskSpec, free_joint_addresses
-from lerobot_ahead.sim.scene_builder import SceneBuilder
+from lerobot_ahead.sim.scene_builder import Prop, SceneBuilder
 from lerobot_ahead.sim.xarm7 import NET_BODY, NET_DEPTH_M, NET_RIM_RADIUS_M
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -80,7 +80,7 @@ class _LauncherTask(XArmTask):
         builder.add(launcher_prop())
         builder.add(self.ball())
 
-    def ball(self):  # noqa: ANN201 - a Prop
+    def ball(self) -> Prop:
         raise NotImplementedError
 
     def bind(self, model: mujoco.MjModel) -> None:
@@ -144,7 +144,7 @@ class PaddleProjectileTask(_LauncherTask):
     )
     ball_radius_m = PING_PONG_RADIUS_M
 
-    def ball(self):  # noqa: ANN201 - a Prop
+    def ball(self) -> Prop:
         bounce = 'solref="0.004 0.1" friction="0.6 0.005 0.0001"'
         return ball_prop("ball", PING_PONG_RADIUS_M, PING_PONG_MASS_KG, "0.98 0.6 0.1 1", contact=bounce)
 
@@ -175,7 +175,7 @@ class BallisticCatchTask(_LauncherTask):
     )
     ball_radius_m = FOAM_BALL_RADIUS_M
 
-    def ball(self):  # noqa: ANN201 - a Prop
+    def ball(self) -> Prop:
         foam = 'solref="0.01 1" friction="1.2 0.02 0.005"'
         return ball_prop("ball", FOAM_BALL_RADIUS_M, FOAM_BALL_MASS_KG, "0.9 0.2 0.6 1", contact=foam)
 

@@ -117,7 +117,7 @@ def ball_prop(name: str, radius_m: float, mass_kg: float, rgba: str, contact: st
     body = (
         f'<body name="{name}" pos="0 0 1"><freejoint name="{name}_free"/>'
         f'<geom name="{name}_geom" type="sphere" size="{radius_m}" mass="{mass_kg}" rgba="{rgba}" '
-        f'{contact or "friction=\"1.0 0.005 0.0001\""} {OBJECT_COLLISION}/></body>'
+        f"{contact or 'friction="1.0 0.005 0.0001"'} {OBJECT_COLLISION}/></body>"
     )
     return Prop(name, body)
 

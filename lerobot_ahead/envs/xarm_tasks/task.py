@@ -88,7 +88,7 @@ class XArmTask(abc.ABC):
     """Task layer; subclasses set ``spec`` and implement the abstract methods.
 
     Lifecycle: ``build`` (scene MJCF) -> ``bind`` (ids of the compiled model) -> per trial
-    ``sample_trial`` + ``reset`` -> per physics substep ``drive`` and (every few) ``on_substep`` ->
+    ``sample_trial`` + ``reset`` -> per physics substep ``drive`` and ``on_substep`` ->
     per control step ``update``. ``outcome`` and ``reason`` tell how the trial ended.
     """
 
@@ -139,7 +139,7 @@ class XArmTask(abc.ABC):
         """Per physics substep: drive the conveyor or the launcher (default: nothing)."""
 
     def on_substep(self, data: mujoco.MjData, t: float) -> None:  # noqa: B027 - optional hook
-        """Every few physics substeps: catch short events (first contact) at physics resolution."""
+        """Every physics substep: catch short events (a first contact) at physics resolution."""
 
     @abc.abstractmethod
     def update(self, data: mujoco.MjData, t: float, dt: float) -> None:

@@ -30,7 +30,7 @@ class XArm7Config(RobotConfig):
 
     Control:
         control_mode: "joint" streams `joint_<i>.pos` targets with `set_servo_angle_j`; "ee" streams
-            `ee.x .. ee.yaw` targets with `set_servo_cartesian`. Both use servo mode (SDK mode 1).
+            `ee.x.pos .. ee.yaw.pos` targets with `set_servo_cartesian`. Both use servo mode (SDK mode 1).
         control_fps: the rate actions arrive at (the paper's 30 Hz). Servo mode reaches each
             target within one period, so the speed and acceleration caps act per period.
         teach_mode: kinesthetic teaching. `connect` puts the controller in joint-teaching mode

@@ -18,8 +18,8 @@ from lerobot.cameras import CameraConfig
 class XArm7TwinCameraConfig(CameraConfig):
     """Settings of `XArm7TwinCamera`.
 
-    ip: the twin's address, as `--robot.ip`; None picks the only twin in the process (the usual case:
-        the robot connects its SDK client, creating the twin, before it connects its cameras).
+    ip: the twin's address, as `--robot.ip`; None picks the twin the latest SDK client connected to,
+        which is the robot's own (it connects its SDK client, creating the twin, just before its cameras).
     camera_name: the MJCF camera to render ("front", the lab's tripod camera).
     width, height: image size; at most the twin's `image_size` (224 by default).
     fps: nominal frame rate (frames are rendered on demand at the simulated time).

@@ -22,45 +22,19 @@ Units and return conventions are the SDK's (`sdk.py`): mm and radians (or degree
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import threading
 from collections.abc import Sequence
 from typing import Any
-from urllib.parse import parse_qsl
 
 import numpy as np
 
-from .twin import NOT_CONNECTED, TwinOptions, XArm7Twin
+from .twin import NOT_CONNECTED, XArm7Twin
+from .twin_options import parse_twin_address
 
 _TWINS: dict[str, XArm7Twin] = {}
 _REGISTRY_LOCK = threading.Lock()
-_ALIASES = {"speed": "speed_cm_s", "image": "image_size"}
-
-
-def parse_twin_address(address: str) -> TwinOptions:
-    """`"name?scene=...&seed=3"` -> `TwinOptions`; the error lists the valid keys."""
-    _, _, query = address.partition("?")
-    fields = {f.name: f for f in dataclasses.fields(TwinOptions)}
-    values: dict[str, Any] = {}
-    for key, raw in parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)):
-        key = _ALIASES.get(key, key)
-        if key not in fields:
-            raise ValueError(f"Unknown twin option {key!r} in {address!r}; valid options: {sorted(fields)}")
-        values[key] = _convert(key, raw)
-    return TwinOptions(**values)
-
-
-def _convert(key: str, raw: str) -> Any:
-    if key in ("seed", "fps", "image_size"):
-        return int(raw)
-    if key in ("speed_cm_s", "collision_force_n"):
-        return None if raw.lower() in ("", "none") else float(raw)
-    if key == "rearm":
-        return raw.lower() in ("1", "true", "yes", "on")
-    if key == "scene":
-        return None if raw.lower() in ("", "none") else raw
-    return raw
+_LATEST: list[str] = []  # the address of the latest client connection
 
 
 def twin_at(address: str) -> XArm7Twin:
@@ -87,25 +61,25 @@ def release_twin(address: str) -> None:
 
 
 def find_twin(address: str | None = None) -> XArm7Twin:
-    """The twin at `address`, or with None the only twin in this process (for the twin camera)."""
+    """The twin at `address`; None: the one the latest SDK client connected to (for the twin camera).
+
+    A robot connects its SDK client just before its cameras, so None finds the robot's own twin.
+    """
     with _REGISTRY_LOCK:
-        if address is not None:
-            if address not in _TWINS:
-                raise ConnectionError(
-                    f"No xArm twin at {address!r}; connect the robot with --robot.sdk_backend=mujoco and "
-                    f"--robot.ip={address!r} first. Twins in this process: {sorted(_TWINS)}"
-                )
-            return _TWINS[address]
-        if len(_TWINS) != 1:
+        address = _LATEST[0] if address is None and _LATEST else address
+        if address not in _TWINS:
             raise ConnectionError(
-                f"The twin camera needs `ip` when this process has {len(_TWINS)} twins ({sorted(_TWINS)})."
+                f"No xArm twin at {address!r}; connect the robot with --robot.sdk_backend=mujoco and "
+                f"--robot.ip={address!r} first. Twins in this process: {sorted(_TWINS)}"
             )
-        return next(iter(_TWINS.values()))
+        return _TWINS[address]
 
 
 def connect_twin(ip: str) -> MujocoXArmAPI:
     """The backend factory: an SDK client on the twin named `ip`."""
-    return MujocoXArmAPI(twin_at(ip), ip, is_radian=True)
+    client = MujocoXArmAPI(twin_at(ip), ip, is_radian=True)
+    _LATEST[:] = [ip]
+    return client
 
 
 class MujocoXArmAPI:

@@ -38,7 +38,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -55,10 +55,14 @@ from lerobot_ahead.sim.xarm7 import (
 )
 
 from .twin_kinematics import XArm7Kinematics
+from .twin_options import TwinOptions
+
+if TYPE_CHECKING:
+    from lerobot_ahead.envs.xarm_tasks.task import XArmTask
 
 logger = logging.getLogger(__name__)
 SUBSTEPS_PER_PERIOD = 16
-CONTACT_CHECK_EVERY = 4  # substeps between a task's contact checks (8 ms at 30 Hz)
+FENCE_SLACK_MM = 5.0  # the fence tolerates the servos' settling overshoot (~2 mm after a 0.5 m/s stop)
 MAX_CATCH_UP_S = 1.0  # the wall clock never makes one read simulate more than this
 REARM_PAUSE_S = 1.0  # the pause between two trials, as the operator resets the scene
 SWAY_AMPLITUDE_RAD = np.array([0.35, 0.12, 0.0, 0.15, 0.0, 0.1, 0.0])
@@ -67,45 +71,14 @@ NOT_CONNECTED, HAS_ERROR, NOT_READY, OUT_OF_RANGE = -1, 1, 9, -8
 C_KINEMATIC, C_JOINT_LIMIT, C_COLLISION, C_BOUNDARY = 21, 23, 31, 35
 
 
-@dataclass(frozen=True)
-class TwinOptions:
-    """How a twin is built and clocked (the `"mujoco"` backend reads them from the address).
-
-    scene: an `xarm_*` task env type, or None for the bare cell (table, arm, camera).
-    seed: seeds the trial schedule (the n-th trial of a seed is always the same).
-    clock: "lockstep", "realtime" or "external" (module docstring).
-    fps: control rate; one lock-step command advances 1 / fps seconds.
-    image_size: side of the twin camera's square image (the paper's 224).
-    hand: "none", or "sway" for a scripted hand that moves the arm in teaching mode (dry runs).
-    rearm: start the next trial ``REARM_PAUSE_S`` after one ends (False for the env types).
-    speed_cm_s: fixed conveyor or ball speed; None draws it per trial.
-    collision_force_n: contact force of an arm link on a fixture that raises C31.
-    """
-
-    scene: str | None = None
-    seed: int = 0
-    clock: str = "lockstep"
-    fps: int = 30
-    image_size: int = 224
-    hand: str = "none"
-    rearm: bool = True
-    speed_cm_s: float | None = None
-    collision_force_n: float = 60.0
-
-    def __post_init__(self) -> None:
-        if self.clock not in ("lockstep", "realtime", "external"):
-            raise ValueError(f"clock={self.clock!r}; valid clocks: lockstep, realtime, external")
-        if self.hand not in ("none", "sway"):
-            raise ValueError(f"hand={self.hand!r}; valid hands: none, sway")
-        if self.fps <= 0 or self.image_size < 16:
-            raise ValueError(f"fps={self.fps} must be > 0 and image_size={self.image_size} >= 16")
-
-
 class XArm7Twin:
     """Simulated xArm 7 controller, arm and scene (see the module docstring)."""
 
     def __init__(
-        self, options: TwinOptions | None = None, task=None, wall_clock: Callable[[], float] = time.monotonic
+        self,
+        options: TwinOptions | None = None,
+        task: XArmTask | None = None,
+        wall_clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.options = options or TwinOptions()
         if task is None and self.options.scene:
@@ -136,6 +109,7 @@ class XArm7Twin:
     def _bind_ids(self) -> None:
         m = self.model
         self._arm_qpos = np.array([m.joint(n).qposadr[0] for n in JOINT_NAMES])
+        self._arm_dof = np.array([m.joint(n).dofadr[0] for n in JOINT_NAMES])
         self._finger_qpos = np.array([m.joint(n).qposadr[0] for n in FINGER_JOINT_NAMES])
         self._arm_act = np.array([m.actuator(f"act_{n}").id for n in JOINT_NAMES])
         self._vel_act = np.array([m.actuator(f"act_vel_{n}").id for n in JOINT_NAMES])
@@ -161,13 +135,24 @@ class XArm7Twin:
             self.boundary_mm: list[int] | None = None
             self.fence_on = self.reduced_on = self.gripper_enabled = False
             self.reduced_joint_range: np.ndarray | None = None
-            self.gripper_speed_rpm = 5000.0
+            self.gripper_speed_rpm, self.gripper_mode = 5000.0, 0
+            self.reduced_tcp_speed_mm_s: float | None = None  # stored only: the twin does not cap TCP speed
             self._teach_anchor: tuple[float, np.ndarray] | None = None
             self._wall_mark = self._wall_clock()
             self._done_at: float | None = None
             self.trial_start_s = 0.0
             if self.task is not None:
                 self._place_trial(rng or self.rng)
+            self._apply_controls(np.zeros(7))
+            mujoco.mj_forward(self.model, self.data)
+
+    def teleport_arm(self, q: np.ndarray) -> None:
+        """Privileged (tests, experts): put the arm at rest at ``q`` (rad) and hold it there."""
+        with self.lock:
+            q = np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max)
+            self.data.qpos[self._arm_qpos] = q
+            self.data.qvel[self._arm_dof] = 0.0
+            self.q_ref, self.q_goal, self._q_step = q.copy(), q.copy(), np.zeros(7)
             self._apply_controls(np.zeros(7))
             mujoco.mj_forward(self.model, self.data)
 
@@ -188,13 +173,13 @@ class XArm7Twin:
         """Step the world by ``seconds`` (rounded to whole physics steps)."""
         with self.lock:
             n = round(seconds / self.model.opt.timestep)
-            for k in range(1, n + 1):
+            for _ in range(n):
                 self._servo_substep()
                 self._gripper_substep()
                 if self.task is not None:
                     self.task.drive(self.data, self.trial_time)
                 mujoco.mj_step(self.model, self.data)
-                if self.task is not None and k % CONTACT_CHECK_EVERY == 0:
+                if self.task is not None:  # every substep: a paddle bounce lasts only a few milliseconds
                     self.task.on_substep(self.data, self.trial_time)
             if n <= 0:
                 return
@@ -217,11 +202,12 @@ class XArm7Twin:
             if clock == "external" or (clock == "lockstep" and self.streaming):
                 self._wall_mark = now
                 return
-            periods = int((now - self._wall_mark) / self.period_s)
+            periods = int((now - self._wall_mark) / self.period_s + 1e-6)  # whole periods, float-safe
             if periods <= 0:
                 return
-            self.advance(min(periods * self.period_s, MAX_CATCH_UP_S))
-            self._wall_mark = now if periods * self.period_s > MAX_CATCH_UP_S else self._wall_mark + periods * self.period_s
+            behind_s = periods * self.period_s
+            self.advance(min(behind_s, MAX_CATCH_UP_S))
+            self._wall_mark = now if behind_s > MAX_CATCH_UP_S else self._wall_mark + behind_s  # a stall drops time
 
     def _after_command(self) -> None:
         if self.options.clock == "lockstep" and self.streaming:
@@ -281,7 +267,7 @@ class XArm7Twin:
         """Collision detection (C31) and the fence (C35) on the measured state."""
         if self.error_code:
             return
-        if self.fence_on and self.boundary_mm and not self._inside_boundary(self.tcp_pose()[:3], slack_mm=5.0):
+        if self.fence_on and self.boundary_mm and not self._inside_boundary(self.tcp_pose()[:3], FENCE_SLACK_MM):
             self.raise_error(C_BOUNDARY, "the TCP left the safety boundary")
             return
         d, m = self.data, self.model
@@ -326,27 +312,34 @@ class XArm7Twin:
         return None
 
     def servo_joints(self, q: np.ndarray) -> int:
-        """`set_servo_angle_j`: one joint target (rad)."""
+        """`set_servo_angle_j`: one joint target (rad); it moves the arm in servo mode (1) only."""
         with self.lock:
+            q = np.asarray(q, dtype=float)
             code = self.motion_refusal()
+            code = self._target_refusal(q) if code is None else code
             if code is not None:
                 return code
-            q = np.asarray(q, dtype=float)
-            if np.any(q < self.q_min - 1e-9) or np.any(q > self.q_max + 1e-9):
-                return OUT_OF_RANGE
-            if self.reduced_on and self.reduced_joint_range is not None:
-                lo, hi = self.reduced_joint_range[0::2], self.reduced_joint_range[1::2]
-                if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
-                    self.raise_error(C_JOINT_LIMIT, "a servo target is outside the reduced joint range")
-                    return HAS_ERROR
-            if self.fence_on and self.boundary_mm and not self._inside_boundary(self.kinematics.forward(q)[:3]):
-                self.raise_error(C_BOUNDARY, "a servo target puts the TCP outside the safety boundary")
-                return HAS_ERROR
             if self.mode == 1:
+                max_step = np.pi * self.model.opt.timestep  # 180 deg/s
                 self.q_goal = q
-                self._q_step = np.clip((q - self.q_ref) / SUBSTEPS_PER_PERIOD, -np.pi * self.model.opt.timestep, np.pi * self.model.opt.timestep)
+                self._q_step = np.clip((q - self.q_ref) / SUBSTEPS_PER_PERIOD, -max_step, max_step)
                 self._after_command()
             return 0
+
+    def _target_refusal(self, q: np.ndarray) -> int | None:
+        """The SDK's range check (-8), then the controller's reduced-range (C23) and fence (C35) checks."""
+        if np.any(q < self.q_min - 1e-9) or np.any(q > self.q_max + 1e-9):
+            return OUT_OF_RANGE
+        if self.reduced_on and self.reduced_joint_range is not None:
+            lo, hi = self.reduced_joint_range[0::2], self.reduced_joint_range[1::2]
+            if np.any(q < lo - 1e-9) or np.any(q > hi + 1e-9):
+                self.raise_error(C_JOINT_LIMIT, "a servo target is outside the reduced joint range")
+                return HAS_ERROR
+        tcp = self.kinematics.forward(q)[:3]
+        if self.fence_on and self.boundary_mm and not self._inside_boundary(tcp, slack_mm=FENCE_SLACK_MM):
+            self.raise_error(C_BOUNDARY, "a servo target puts the TCP outside the safety boundary")
+            return HAS_ERROR
+        return None
 
     def servo_pose(self, pose: np.ndarray) -> int:
         """`set_servo_cartesian`: one TCP target [m, rad], solved by the twin's IK from the last target."""

@@ -9,7 +9,8 @@ the error ``e = [p_target - p, log(R_target R^T)]`` (world frame), a step
 ``dq = J^T (J J^T + lambda^2 I)^-1 e`` capped at ``MAX_STEP_RAD`` per iteration, joints clamped to
 their ranges after every step. Started from the current joints it returns the nearby solution, the
 least-change answer a 7-DoF arm's servo needs (the controller's own IK likewise tracks from the
-current configuration). A pose it cannot reach within ``tol`` returns None.
+current configuration). If that fails (a long jump past a singularity) it retries from the ready
+pose; a pose it cannot reach within the tolerances returns None.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import mujoco
 import numpy as np
 
 from lerobot_ahead.sim.scene_builder import SceneBuilder
-from lerobot_ahead.sim.xarm7 import JOINT_NAMES, TCP_SITE, XArm7Limits, xarm7_mjcf
+from lerobot_ahead.sim.xarm7 import JOINT_NAMES, TCP_SITE, XARM7_HOME_Q, XArm7Limits, xarm7_mjcf
 
 from .geometry import matrix_to_rpy, rotation_log, rpy_to_matrix
 
@@ -60,8 +61,14 @@ class XArm7Kinematics:
         return np.vstack([jac_p, jac_r])[:, self._dof]
 
     def inverse(self, pose: np.ndarray, q_seed: np.ndarray, max_iterations: int = 100) -> np.ndarray | None:
-        """Joint angles (7,) reaching ``pose`` from ``q_seed``, or None."""
-        pose = np.asarray(pose, dtype=float)
+        """Joint angles (7,) reaching ``pose`` from ``q_seed`` (else from the ready pose), or None."""
+        for seed in (q_seed, XARM7_HOME_Q):
+            q = self._solve(np.asarray(pose, dtype=float), np.asarray(seed, dtype=float), max_iterations)
+            if q is not None:
+                return q
+        return None
+
+    def _solve(self, pose: np.ndarray, q_seed: np.ndarray, max_iterations: int) -> np.ndarray | None:
         p_target, r_target = pose[:3], rpy_to_matrix(pose[3:6])
         q = np.clip(np.asarray(q_seed, dtype=float), self.q_min, self.q_max)
         for _ in range(max_iterations):

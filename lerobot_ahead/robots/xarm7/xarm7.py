@@ -6,14 +6,14 @@ joint-limit guards that halt motion near the manufacturer limits.
 
 Observation (SI units; the SDK's mm and degrees are converted in `controller.XArmLink`):
     joint_1.pos .. joint_7.pos   joint angles, rad
-    ee.x, ee.y, ee.z             TCP position in the base frame, m
-    ee.roll, ee.pitch, ee.yaw    TCP orientation, rad (R = Rz(yaw) Ry(pitch) Rx(roll))
+    ee.x.pos, ee.y.pos, ee.z.pos TCP position in the base frame, m (".pos" so lerobot-rollout passes them)
+    ee.roll.pos .. ee.yaw.pos    TCP orientation, rad (R = Rz(yaw) Ry(pitch) Rx(roll))
     gripper.pos                  gripper opening, 0 closed to 1 open (if use_gripper)
     <camera name>                (H, W, 3) uint8 RGB, resized to `image_size` (224 x 224)
 
 Action, streamed in servo mode (SDK mode 1), one command per call:
     control_mode "joint": joint_1.pos .. joint_7.pos (rad) -> set_servo_angle_j
-    control_mode "ee":    ee.x .. ee.yaw (m, rad)        -> set_servo_cartesian
+    control_mode "ee":    ee.x.pos .. ee.yaw.pos (m, rad) -> set_servo_cartesian
     gripper.pos (0..1) -> set_gripper_position, re-sent only when it moved by the deadband.
 `send_action` returns the command actually sent after every guard (`safety.py`); when a guard
 halts the arm the returned command is the hold target (the measured position). What fired is in
@@ -58,7 +58,7 @@ from .sdk import SdkFactory, XArmMode, resolve_sdk_backend
 logger = logging.getLogger(__name__)
 
 JOINT_KEYS = tuple(f"joint_{i}.pos" for i in range(1, 8))
-EE_KEYS = ("ee.x", "ee.y", "ee.z", "ee.roll", "ee.pitch", "ee.yaw")
+EE_KEYS = ("ee.x.pos", "ee.y.pos", "ee.z.pos", "ee.roll.pos", "ee.pitch.pos", "ee.yaw.pos")
 GRIPPER_KEY = "gripper.pos"
 
 

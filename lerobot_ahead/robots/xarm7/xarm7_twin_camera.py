@@ -18,7 +18,7 @@ from .config_xarm7_twin_camera import XArm7TwinCameraConfig
 
 
 class XArm7TwinCamera(Camera):
-    """Reads frames from the twin at `config.ip` (or the only twin); see the module docstring."""
+    """Reads frames from the twin at `config.ip` (or the robot's twin); see the module docstring."""
 
     def __init__(self, config: XArm7TwinCameraConfig):
         super().__init__(config)
@@ -57,4 +57,4 @@ class XArm7TwinCamera(Camera):
         self._twin = None
 
     def __str__(self) -> str:
-        return f"XArm7TwinCamera({self.config.ip or 'the only twin'}:{self.config.camera_name})"
+        return f"XArm7TwinCamera({self.config.ip or 'the robot twin'}:{self.config.camera_name})"

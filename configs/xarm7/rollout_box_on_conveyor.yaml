@@ -1,0 +1,35 @@
+# Physical evaluation of a policy on xarm_box_on_conveyor (paper Section 5 and Table "physical": successes out of
+# 30 attempts, judged by hand with Appendix B "Success Criteria / Physical tasks").
+# Task (i) static object, moving box: the box rides the conveyor; the ducky must stay in it as the box leaves the workspace.
+# The episodic strategy records every attempt, so the outcome can be scored (and re-checked) later.
+# Run (the policy is given on the command line; --policy.type=ahead is a later issue):
+#   lerobot-rollout --config_path=configs/xarm7/rollout_box_on_conveyor.yaml --policy.path=<checkpoint or hub id> \
+#     --robot.ip=<box IP> --dataset.repo_id=<hf user>/eval_xarm7_box_on_conveyor
+# On the twin, evaluate with lerobot-eval instead (the success criterion is automatic there):
+#   lerobot-eval --env.type=xarm_box_on_conveyor --policy.path=<checkpoint> --eval.n_episodes=30 --eval.batch_size=1
+strategy:
+  type: episodic
+robot:
+  type: xarm7
+  ip: 192.168.1.185
+  control_mode: joint  # as recorded by kinesthetic teaching
+  cameras:
+    front:
+      type: intelrealsense
+      serial_number_or_name: Intel RealSense D435
+      width: 640
+      height: 480
+      fps: 30
+      use_depth: false
+  image_size: [224, 224]
+dataset:
+  repo_id: local/eval_xarm7_box_on_conveyor
+  single_task: "pick the ducky and place it in the box moving on the conveyor"
+  fps: 30
+  num_episodes: 30
+  episode_time_s: 20
+  reset_time_s: 20
+  push_to_hub: false
+task: "pick the ducky and place it in the box moving on the conveyor"
+fps: 30
+display_data: false

@@ -1,0 +1,35 @@
+# Physical evaluation of a policy on xarm_rolling_ball (paper Section 5 and Table "physical": successes out of
+# 30 attempts, judged by hand with Appendix B "Success Criteria / Physical tasks").
+# Task (iv): bare gripper; release the ball on one side of the table towards the far edge.
+# The episodic strategy records every attempt, so the outcome can be scored (and re-checked) later.
+# Run (the policy is given on the command line; --policy.type=ahead is a later issue):
+#   lerobot-rollout --config_path=configs/xarm7/rollout_rolling_ball.yaml --policy.path=<checkpoint or hub id> \
+#     --robot.ip=<box IP> --dataset.repo_id=<hf user>/eval_xarm7_rolling_ball
+# On the twin, evaluate with lerobot-eval instead (the success criterion is automatic there):
+#   lerobot-eval --env.type=xarm_rolling_ball --policy.path=<checkpoint> --eval.n_episodes=30 --eval.batch_size=1
+strategy:
+  type: episodic
+robot:
+  type: xarm7
+  ip: 192.168.1.185
+  control_mode: joint  # as recorded by kinesthetic teaching
+  cameras:
+    front:
+      type: intelrealsense
+      serial_number_or_name: Intel RealSense D435
+      width: 640
+      height: 480
+      fps: 30
+      use_depth: false
+  image_size: [224, 224]
+dataset:
+  repo_id: local/eval_xarm7_rolling_ball
+  single_task: "stop the rolling ball before it falls off the table"
+  fps: 30
+  num_episodes: 30
+  episode_time_s: 15
+  reset_time_s: 20
+  push_to_hub: false
+task: "stop the rolling ball before it falls off the table"
+fps: 30
+display_data: false
