@@ -68,6 +68,25 @@ def run_cell(env_type: str, regime: str, speed: float, episodes: int) -> dict:
     }
 
 
+def render_markdown(json_path: Path, md_path: Path) -> None:
+    """A table per scene: speed rows x regime columns, success % ± binomial standard error."""
+    rows = json.loads(json_path.read_text())["results"]
+    lines = []
+    for env in sorted({r["env"] for r in rows}):
+        cells = {(r["speed_cm_s"], r["regime"]): r for r in rows if r["env"] == env}
+        regimes = [g for g in ("constant", "accelerate", "decelerate") if any(k[1] == g for k in cells)]
+        lines += [f"### {env}", "", "| speed [cm/s] | " + " | ".join(regimes) + " |", "|---" * (len(regimes) + 1) + "|"]
+        for speed in sorted({k[0] for k in cells}):
+            entries = []
+            for g in regimes:
+                r = cells.get((speed, g))
+                entries.append("—" if r is None else f"{r['pc_success']:.0f} ± {r['stderr']:.1f} (n={r['episodes']})")
+            lines.append(f"| {speed:g} | " + " | ".join(entries) + " |")
+        lines.append("")
+    md_path.write_text("\n".join(lines))
+    print(f"wrote {md_path}")
+
+
 def cell_key(row: dict) -> str:
     return f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}"
 
@@ -79,7 +98,11 @@ def main() -> None:
     parser.add_argument("--out", default="docs/benchmarks/expert_success.json")
     parser.add_argument("--only", nargs="*", default=None, help="env types to run (default: all)")
     parser.add_argument("--fresh", action="store_true")
+    parser.add_argument("--markdown", default=None, help="only render the JSON's table into this markdown file")
     args = parser.parse_args()
+    if args.markdown:
+        render_markdown(Path(args.out), Path(args.markdown))
+        return
 
     from lerobot_ahead.envs.scenes import SCENES
 
