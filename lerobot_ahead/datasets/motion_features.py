@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import inspect
 import json
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -119,9 +120,15 @@ class MotionSettings:
         return EgoMotionCompensation(**self.ego_motion_params) if self.ego_motion else None
 
     def resolved(self) -> dict[str, Any]:
-        """The settings with every estimator and ego-motion parameter spelled out (defaults included)."""
-        estimator = self.build_estimator()
-        params = {k: v for k, v in vars(estimator).items() if not k.startswith("_")}
+        """The settings with every estimator and ego-motion parameter spelled out (defaults included).
+
+        The estimator's constructor defaults come from its signature, so RAFT is not built here: the
+        driver must not load weights or touch a GPU before it forks its workers. The OpenCV
+        estimators are built once, which checks their parameters before any work starts.
+        """
+        if self.estimator != "raft":
+            self.build_estimator()  # raises on a bad parameter, e.g. an unknown DIS preset
+        params = {**_constructor_defaults(self.estimator), **self.estimator_params}
         ego = self.build_ego_motion()
         return {
             **dataclasses.asdict(self),
@@ -143,6 +150,21 @@ class MotionSettings:
             for key in motion_keys(video_key):
                 specs[key] = {"dtype": "float32", "shape": (self.feature_size,), "names": names}
         return specs
+
+
+def _constructor_defaults(estimator: str) -> dict[str, Any]:
+    """Keyword defaults of the estimator class registered as ``estimator``."""
+    from lerobot_ahead.motion import classical
+
+    if estimator == "raft":
+        from lerobot_ahead.motion.raft import RaftFlowEstimator
+
+        estimator_class: type = RaftFlowEstimator
+    else:
+        classes = [classical.DisFlowEstimator, classical.FarnebackFlowEstimator, classical.FrameDiffFlowEstimator]
+        estimator_class = {c.name: c for c in [*classes, classical.ZeroFlowEstimator]}[estimator]
+    parameters = inspect.signature(estimator_class.__init__).parameters.values()
+    return {p.name: p.default for p in parameters if p.default is not inspect.Parameter.empty}
 
 
 def _pool_pairs(

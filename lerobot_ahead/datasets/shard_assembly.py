@@ -75,6 +75,11 @@ def _stats_from_row(row: dict[str, Any]) -> dict[str, dict[str, np.ndarray]]:
     return stats
 
 
+def _rows_by_episode(paths: list[Path], episodes: list[int]) -> dict[int, dict[str, Any]]:
+    rows = (row for path in paths for row in _read_filtered(path, episodes).to_pylist())
+    return {int(row["episode_index"]): row for row in rows}
+
+
 class _DataWriter:
     """Rolling data parquet files ``data/chunk-c/file-f.parquet``, one row group per episode."""
 
@@ -105,24 +110,35 @@ class _DataWriter:
             self.writer.close()
 
 
-class _GroupSources:
-    """The source rows, source episode metadata and stage-1 parts of one group's kept episodes."""
+EPISODES_PER_BATCH = 64  # episodes whose rows are in memory at once (a group can be a whole dataset)
 
-    def __init__(self, layout: StagingLayout, plan: Plan, kept: pd.DataFrame, shards: list[int]) -> None:
-        indices = [int(i) for i in kept["episode_index"]]
+
+class _GroupSources:
+    """The source rows, source episode metadata and stage-1 parts of a batch of kept episodes.
+
+    Reads are filtered by episode; both LeRobot's files and the parts have one row group per episode,
+    so parquet's row-group statistics let pyarrow skip the rest of each file.
+    """
+
+    def __init__(self, layout: StagingLayout, plan: Plan, batch: pd.DataFrame) -> None:
+        indices = [int(i) for i in batch["episode_index"]]
+        positions = set(batch.index)  # positions in the plan's episode table
+        shards = [s for s, (a, b) in enumerate(plan.shards) if any(a <= p < b for p in positions)]
         root = plan.source_root
         self.data = {}
-        for data_file in dict.fromkeys(kept["data_file"]):
+        for data_file in dict.fromkeys(batch["data_file"]):
             self.data.update(_split_by_episode(_read_filtered(root / data_file, indices)))
         self.motion = {}
-        motion_stats = pd.concat([pd.read_parquet(layout.part(s, "stats")) for s in shards], ignore_index=True)
         for shard in shards:
             self.motion.update(_split_by_episode(_read_filtered(layout.part(shard, "frames"), indices)))
-        meta_rows = pd.concat([pd.read_parquet(root / f) for f in dict.fromkeys(kept["meta_file"])])
-        self.meta = {int(r["episode_index"]): r for r in meta_rows.to_dict("records")}
-        self.motion_stats = {int(r["episode_index"]): r for r in motion_stats.to_dict("records")}
-        tasks = pd.read_parquet(root / "meta" / "tasks.parquet")
-        self.task_names = {int(i): str(name) for name, i in zip(tasks.index, tasks["task_index"], strict=True)}
+        # pyarrow's to_pylist gives nested Python lists (pandas would give nested object arrays)
+        self.motion_stats = _rows_by_episode([layout.part(shard, "stats") for shard in shards], indices)
+        self.meta = _rows_by_episode([root / f for f in dict.fromkeys(batch["meta_file"])], indices)
+
+
+def _source_task_names(plan: Plan) -> dict[int, str]:
+    tasks = pd.read_parquet(plan.source_root / "meta" / "tasks.parquet")
+    return {int(i): str(name) for name, i in zip(tasks.index, tasks["task_index"], strict=True)}
 
 
 def _episode_table(
@@ -165,7 +181,28 @@ def _link_videos(plan: Plan, kept: pd.DataFrame, root: Path) -> None:
                 target.symlink_to((plan.source_root / relative).resolve())
 
 
-def write_group_dataset(layout: StagingLayout, plan: Plan, group: int, kept: pd.DataFrame, shards: list[int]) -> None:
+def _write_batch(meta: Any, writer: _DataWriter, plan: Plan, batch: pd.DataFrame, sources: _GroupSources) -> None:
+    """Append the episodes of ``batch`` to the group dataset (data rows, then LeRobot's episode metadata)."""
+    keys = [key for video_key in plan.video_keys for key in motion_keys(video_key)]
+    task_names = _source_task_names(plan)
+    for episode in batch.to_dict("records"):
+        index, new_index = int(episode["episode_index"]), meta.total_episodes
+        first_row = meta.total_frames
+        tasks = list(sources.meta[index]["tasks"])
+        meta.save_episode_tasks(tasks)
+        task_map = {i: meta.get_task_index(name) for i, name in task_names.items() if name in tasks}
+        table = _episode_table(sources, index, keys, new_index, first_row, task_map)
+        chunk, file = writer.add(table.select(writer.schema.names).cast(writer.schema))
+        videos = {
+            f"videos/{video_key}/{name}": np.asarray(episode[f"videos/{video_key}/{name}"]).item()
+            for video_key in plan.video_keys
+            for name in ("chunk_index", "file_index", "from_timestamp", "to_timestamp")
+        }
+        episode_meta = {"data/chunk_index": chunk, "data/file_index": file, **videos}
+        meta.save_episode(new_index, table.num_rows, tasks, _episode_stats(sources, index, table), episode_meta)
+
+
+def write_group_dataset(layout: StagingLayout, plan: Plan, group: int, kept: pd.DataFrame) -> None:
     """Write group ``group`` (its kept episodes ``kept``, rows of the plan) to a temporary folder."""
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.feature_utils import get_hf_features_from_features
@@ -184,26 +221,11 @@ def write_group_dataset(layout: StagingLayout, plan: Plan, group: int, kept: pd.
         data_files_size_in_mb=src["data_files_size_in_mb"],
         video_files_size_in_mb=src["video_files_size_in_mb"],
     )
-    sources = _GroupSources(layout, plan, kept, shards)
     schema = get_hf_features_from_features(meta.features).arrow_schema
     writer = _DataWriter(root, meta.data_path, schema, src["data_files_size_in_mb"], src["chunks_size"])
-    keys = [key for video_key in plan.video_keys for key in motion_keys(video_key)]
-    first_row = 0
-    for new_index, episode in enumerate(kept.to_dict("records")):
-        index = int(episode["episode_index"])
-        tasks = list(sources.meta[index]["tasks"])
-        meta.save_episode_tasks(tasks)
-        task_map = {i: meta.get_task_index(name) for i, name in sources.task_names.items() if name in tasks}
-        table = _episode_table(sources, index, keys, new_index, first_row, task_map)
-        chunk, file = writer.add(table.select(schema.names).cast(schema))
-        videos = {
-            f"videos/{video_key}/{name}": np.asarray(episode[f"videos/{video_key}/{name}"]).item()
-            for video_key in plan.video_keys
-            for name in ("chunk_index", "file_index", "from_timestamp", "to_timestamp")
-        }
-        episode_meta = {"data/chunk_index": chunk, "data/file_index": file, **videos}
-        meta.save_episode(new_index, table.num_rows, tasks, _episode_stats(sources, index, table), episode_meta)
-        first_row += table.num_rows
+    for start in range(0, len(kept), EPISODES_PER_BATCH):
+        batch = kept.iloc[start : start + EPISODES_PER_BATCH]
+        _write_batch(meta, writer, plan, batch, _GroupSources(layout, plan, batch))
     writer.close()
     meta.finalize()
     _link_videos(plan, kept, root)
@@ -225,7 +247,7 @@ def assemble_group(layout: StagingLayout, plan: Plan, group: int) -> Path | None
         layout.group_empty(group).parent.mkdir(parents=True, exist_ok=True)
         layout.group_empty(group).touch()
         return None
-    write_group_dataset(layout, plan, group, kept, sorted(reports))
+    write_group_dataset(layout, plan, group, kept)
     os.replace(final.with_name(final.name + ".tmp"), final)
     return final
 
@@ -247,4 +269,3 @@ class AssembleGroupsStep(PipelineStep):
             with self.track_time(unit="group"):
                 assemble_group(layout, plan, group)
             self.stat_update("groups", unit="task")
-

@@ -136,6 +136,7 @@ def _clear_partial(layout: StagingLayout, shard: int) -> None:
     for kind in ("frames", "stats", "report"):
         for path in (layout.part(shard, kind), layout.part(shard, kind).with_suffix(".tmp")):
             path.unlink(missing_ok=True)
+    layout.progress(shard).unlink(missing_ok=True)
 
 
 def compute_shard(
@@ -158,7 +159,9 @@ def compute_shard(
         for episode in episodes.to_dict("records"):
             index = int(episode["episode_index"])
             try:
-                motion = episode_motion(episode, timestamps.get(index, np.zeros(0)), plan, settings, estimators, decoder_threads)
+                motion = episode_motion(
+                    episode, timestamps.get(index, np.zeros(0)), plan, settings, estimators, decoder_threads
+                )
             except EpisodeDecodeError as error:
                 if on_decode_error == "fail":
                     write_json_atomic(layout.failure(shard), {"episode_index": index, "error": str(error)})

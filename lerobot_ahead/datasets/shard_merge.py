@@ -20,6 +20,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+import pyarrow.parquet as pq
 from datatrove.pipeline.base import PipelineStep
 
 from lerobot_ahead.datasets.motion_errors import EpisodeDecodeError, OutputExistsError, ShardIncompleteError
@@ -120,19 +121,24 @@ def finished_groups(layout: StagingLayout, plan: Plan) -> list[Path]:
 
 
 def check_output(root: Path, plan: Plan, episodes: int, frames: int) -> None:
-    """Reload the merged metadata: counts as expected, motion features and their stats present."""
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    """Check the merged metadata: counts as expected, motion features and their stats present.
 
-    meta = LeRobotDatasetMetadata(plan.output["repo_id"], root=root)
-    if (meta.total_episodes, meta.total_frames) != (episodes, frames):
+    Reads ``info.json``, ``stats.json`` and the episode tables' row counts directly: loading them
+    through ``LeRobotDatasetMetadata`` costs seconds for the wide per-episode stats tables.
+    """
+    info = json.loads((root / "meta" / "info.json").read_text())
+    stats = json.loads((root / "meta" / "stats.json").read_text())
+    episode_rows = sum(pq.read_metadata(p).num_rows for p in (root / "meta" / "episodes").glob("*/*.parquet"))
+    found = (info["total_episodes"], episode_rows, info["total_frames"])
+    if found != (episodes, episodes, frames):
         raise ShardIncompleteError(
-            f"merged dataset holds {meta.total_episodes} episodes / {meta.total_frames} frames, expected "
-            f"{episodes} / {frames}; the staged groups in {root.parent} are inconsistent: delete the staging folder"
+            f"merged dataset holds {found[0]} episodes ({found[1]} episode rows) and {found[2]} frames, expected "
+            f"{episodes} and {frames}; the staged groups in {root.parent} are inconsistent: delete that folder"
         )
     for video_key in plan.video_keys:
         for key in motion_keys(video_key):
-            if key not in meta.features or key not in (meta.stats or {}):
-                raise ShardIncompleteError(f"merged dataset at {root} lacks feature or stats of {key}")
+            if key not in info["features"] or not {"mean", "std", "min", "max"} <= set(stats.get(key, {})):
+                raise ShardIncompleteError(f"merged dataset at {root} lacks the feature or the stats of {key}")
 
 
 def merge_shards(

@@ -184,7 +184,9 @@ class Plan:
     @classmethod
     def load(cls, layout: StagingLayout) -> Plan:
         if not layout.plan.is_file():
-            raise StagingMismatchError(f"{layout.root} holds no plan.json: it is not a motion-enrichment staging folder")
+            raise StagingMismatchError(
+                f"{layout.root} holds no plan.json: it is not a motion-enrichment staging folder"
+            )
         payload = json.loads(layout.plan.read_text())
         if payload.get("version") != PLAN_VERSION:
             raise StagingMismatchError(
