@@ -65,8 +65,9 @@ def test_ball_that_never_touches_the_gripper_is_a_failure():
 
 
 def test_blocking_the_ball_slows_it_and_succeeds():
+    """The criterion's bookkeeping on an episode the expert blocks (its success rate is a benchmark)."""
     env = make(DynRollingBallEnvConfig(speed_cm_s=15.0))
-    env.reset(seed=2)
+    env.reset(seed=1000)
     scene_env = env.unwrapped
     expert = make_expert(scene_env)
     expert.reset(scene_env)
@@ -76,6 +77,7 @@ def test_blocking_the_ball_slows_it_and_succeeds():
             break
     tracker = scene_env.success_tracker
     assert info["is_success"] and tracker.contact_time_s is not None
-    speed_now = float(np.linalg.norm(scene_env.privileged_state().object_velocity))
+    ball_velocity = scene_env.data.qvel[tracker.ball_dof_adr : tracker.ball_dof_adr + 3]
+    speed_now = float(np.linalg.norm(ball_velocity))
     assert speed_now < tracker.drop_ratio * tracker.speed_before_contact
     env.close()
