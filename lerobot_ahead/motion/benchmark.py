@@ -62,9 +62,7 @@ def main() -> None:
         print(f"  {label:<50} {ms:8.2f} ms")
     flow = make_flow_estimator("dis").estimate(frames[0], frames[1])
     ego = EgoMotionCompensation()
-    print(
-        f"  {'ego-motion compensation (homography RANSAC)':<70} {median_ms(lambda i: ego(flow), 10):8.2f} ms"
-    )
+    print(f"  {'ego-motion compensation (homography RANSAC)':<70} {median_ms(lambda i: ego(flow), 10):8.2f} ms")
     print(f"  {'pool_flow_to_patches':<70} {median_ms(lambda i: pool_flow_to_patches(flow), 10):8.2f} ms")
 
 

@@ -36,9 +36,7 @@ class DisFlowEstimator(FlowEstimator):
 
     def __init__(self, preset: str = "fast") -> None:
         if preset not in DIS_PRESETS:
-            raise InvalidParameterError(
-                f"unknown DIS preset {preset!r}; valid presets: {sorted(DIS_PRESETS)}"
-            )
+            raise InvalidParameterError(f"unknown DIS preset {preset!r}; valid presets: {sorted(DIS_PRESETS)}")
         self.preset = preset
         self._dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
 

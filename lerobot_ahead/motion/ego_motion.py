@@ -103,9 +103,7 @@ class EgoMotionCompensation:
 
     def __post_init__(self) -> None:
         if self.grid_step < 1 or self.min_points < 4 or not 0.0 <= self.min_inlier_ratio <= 1.0:
-            raise InvalidParameterError(
-                f"need grid_step >= 1, min_points >= 4, 0 <= min_inlier_ratio <= 1; got {self}"
-            )
+            raise InvalidParameterError(f"need grid_step >= 1, min_points >= 4, 0 <= min_inlier_ratio <= 1; got {self}")
 
     def fit(self, flow: np.ndarray) -> tuple[np.ndarray | None, float, EgoMotionStatus]:
         """Fit the dominant homography to ``flow (H, W, 2)``: ``(H or None, inlier ratio, status)``."""

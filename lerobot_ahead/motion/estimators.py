@@ -58,9 +58,7 @@ FLOW_ESTIMATOR_NAMES: tuple[str, ...] = tuple(_FACTORIES)
 IMAGE_FLOW_ESTIMATOR_NAMES: tuple[str, ...] = tuple(n for n in _FACTORIES if n != "ground_truth")
 
 
-def make_flow_estimator(
-    name: str = DEFAULT_FLOW_ESTIMATOR, **params: Any
-) -> FlowEstimator | GroundTruthPatchFlow:
+def make_flow_estimator(name: str = DEFAULT_FLOW_ESTIMATOR, **params: Any) -> FlowEstimator | GroundTruthPatchFlow:
     """Build the estimator registered as ``name`` with constructor keyword ``params``.
 
     Raises :class:`UnknownFlowEstimatorError` (a ``ValueError``) listing the valid names.

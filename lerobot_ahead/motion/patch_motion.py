@@ -171,9 +171,7 @@ def episode_patch_motion(
     return motion_from_pair_flows(pair, fps)
 
 
-def ground_truth_patch_motion(
-    ground_truth: GroundTruthPatchFlow, fps: float
-) -> tuple[np.ndarray, np.ndarray]:
+def ground_truth_patch_motion(ground_truth: GroundTruthPatchFlow, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """``V, A (T, N, 2)`` from the simulator's stored per-patch flow, same semantics as estimators."""
     pair = ground_truth.pair_patch_flows()  # (T-1, N, 2)
     for index, flow in enumerate(pair):

@@ -91,8 +91,7 @@ class RaftFlowEstimator(FlowEstimator):
             raise InvalidParameterError(f"unknown RAFT variant {variant!r}; valid: {sorted(RAFT_VARIANTS)}")
         if min_size < RAFT_MIN_SIZE or num_flow_updates < 1:
             raise InvalidParameterError(
-                f"need min_size >= {RAFT_MIN_SIZE} and num_flow_updates >= 1, got {min_size=}, "
-                f"{num_flow_updates=}"
+                f"need min_size >= {RAFT_MIN_SIZE} and num_flow_updates >= 1, got {min_size=}, {num_flow_updates=}"
             )
         self.variant = variant
         self.weights_path = None if weights_path is None else Path(weights_path)
@@ -109,9 +108,7 @@ class RaftFlowEstimator(FlowEstimator):
             return model
         if self.weights_path is not None:
             if not self.weights_path.is_file():
-                raise RaftWeightsError(
-                    _missing_weights_message(self.variant, f"no file at {self.weights_path}")
-                )
+                raise RaftWeightsError(_missing_weights_message(self.variant, f"no file at {self.weights_path}"))
             _load_state_dict(model, self.weights_path, self.variant)
             return model
         cache = torchvision_cache_file(self.variant)

@@ -58,7 +58,5 @@ def translating_sequence(
     """
     margin = 32 + int(np.ceil(max(max(abs(dx), abs(dy)) for dx, dy in displacements)))
     base = smooth_noise_image(height + 2 * margin, width + 2 * margin, seed=seed)
-    frames = [
-        translate(base, dx, dy)[margin : margin + height, margin : margin + width] for dx, dy in displacements
-    ]
+    frames = [translate(base, dx, dy)[margin : margin + height, margin : margin + width] for dx, dy in displacements]
     return np.stack(frames)  # (T, H, W, 3)

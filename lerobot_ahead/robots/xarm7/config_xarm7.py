@@ -117,19 +117,13 @@ class XArm7Config(RobotConfig):
         if self.control_fps <= 0:
             raise ValueError(f"control_fps must be positive, got {self.control_fps}.")
         if self.teach_mode and self.control_mode != "joint":
-            raise ValueError(
-                f"teach_mode records joint actions: set control_mode='joint' (got {self.control_mode!r})."
-            )
+            raise ValueError(f"teach_mode records joint actions: set control_mode='joint' (got {self.control_mode!r}).")
         if self.image_size is not None and min(self.image_size) <= 0:
             raise ValueError(f"image_size must be (height, width) > 0 or None, got {self.image_size}.")
         if self.gripper_open_pulse == self.gripper_closed_pulse:
-            raise ValueError(
-                f"gripper_open_pulse and gripper_closed_pulse are both {self.gripper_open_pulse}."
-            )
+            raise ValueError(f"gripper_open_pulse and gripper_closed_pulse are both {self.gripper_open_pulse}.")
         if len(self.joint_limits_deg) != 7:
-            raise ValueError(
-                f"joint_limits_deg needs 7 (lower, upper) pairs, got {len(self.joint_limits_deg)}."
-            )
+            raise ValueError(f"joint_limits_deg needs 7 (lower, upper) pairs, got {len(self.joint_limits_deg)}.")
         for name in (
             "max_ee_speed_m_s",
             "max_ee_acc_m_s2",
@@ -156,9 +150,7 @@ class XArm7Config(RobotConfig):
         return JointLimitGuard.from_degrees(self.joint_limits_deg, self.joint_limit_margin_deg)
 
     def motion_caps(self) -> MotionCaps:
-        return MotionCaps(
-            self.max_ee_speed_m_s, self.max_ee_acc_m_s2, self.max_ee_step_m, self.control_period_s
-        )
+        return MotionCaps(self.max_ee_speed_m_s, self.max_ee_acc_m_s2, self.max_ee_step_m, self.control_period_s)
 
     def guarded_joint_range_rad(self) -> list[float]:
         """[J1_min, J1_max, ..., J7_min, J7_max] inside the margin, for the controller's reduced mode."""

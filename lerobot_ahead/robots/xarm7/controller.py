@@ -50,9 +50,7 @@ class XArmLink:
         self.gripper_closed_pulse, self.gripper_open_pulse = gripper_pulses
 
     @classmethod
-    def open(
-        cls, factory: SdkFactory, ip: str, gripper_pulses: tuple[float, float] = (0.0, 850.0)
-    ) -> XArmLink:
+    def open(cls, factory: SdkFactory, ip: str, gripper_pulses: tuple[float, float] = (0.0, 850.0)) -> XArmLink:
         """Create the SDK client for `ip`; a failure names the likely fixes."""
         try:
             sdk = factory(ip)
@@ -173,9 +171,7 @@ class XArmLink:
 
     def servo_pose(self, pose: np.ndarray) -> None:
         """Stream one TCP target (m, rad) in servo mode."""
-        self.expect_ok(
-            self.sdk.set_servo_cartesian(_pose_to_sdk(pose), is_radian=True), "set_servo_cartesian"
-        )
+        self.expect_ok(self.sdk.set_servo_cartesian(_pose_to_sdk(pose), is_radian=True), "set_servo_cartesian")
 
     def set_gripper(self, opening: float) -> None:
         """Command the gripper opening (0 closed, 1 open) without waiting."""
@@ -197,9 +193,9 @@ class XArmLink:
 
     def apply_boundary(self, box: WorkspaceBox) -> bool:
         """Mirror `box` into the controller's safety boundary (fence mode); False if unsupported."""
-        return self._try_setting(
-            "set_reduced_tcp_boundary", box.controller_boundary_mm()
-        ) and self._try_setting("set_fence_mode", True)
+        return self._try_setting("set_reduced_tcp_boundary", box.controller_boundary_mm()) and self._try_setting(
+            "set_fence_mode", True
+        )
 
     def apply_reduced_mode(self, max_tcp_speed_m_s: float, joint_range_rad: Sequence[float]) -> bool:
         """Cap TCP speed and joint ranges in the controller's reduced mode; False if unsupported."""

@@ -54,9 +54,7 @@ def rotation_log(rotation: np.ndarray) -> np.ndarray:
             if i != pivot and rotation[pivot, i] + rotation[i, pivot] < 0:
                 axis[i] = -axis[i]
         return axis / np.linalg.norm(axis) * angle
-    skew = np.array(
-        [rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]]
-    )
+    skew = np.array([rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0], rotation[1, 0] - rotation[0, 1]])
     return skew / (2.0 * np.sin(angle)) * angle
 
 

@@ -196,9 +196,7 @@ def motion_scale(step: np.ndarray, velocity_prev: np.ndarray, caps: MotionCaps) 
     return max(0.0, min(s, s_acc))
 
 
-def cap_rotation_step(
-    rpy_now: np.ndarray, rpy_target: np.ndarray, max_angle: float
-) -> tuple[np.ndarray, float]:
+def cap_rotation_step(rpy_now: np.ndarray, rpy_target: np.ndarray, max_angle: float) -> tuple[np.ndarray, float]:
     """Turn at most `max_angle` (rad) from `rpy_now` towards `rpy_target`; returns (rpy, angle asked)."""
     axis_angle = rotation_between(rpy_now, rpy_target)
     angle = float(np.linalg.norm(axis_angle))

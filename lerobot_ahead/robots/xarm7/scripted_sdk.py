@@ -50,9 +50,7 @@ def scripted_fk(q: np.ndarray) -> np.ndarray:
 class ScriptedXArmAPI:
     """Stand-in for `XArmAPI(port, is_radian=...)`; see the module docstring."""
 
-    def __init__(
-        self, port: str | None = None, is_radian: bool = False, angles: Sequence[float] = HOME_ANGLES
-    ):
+    def __init__(self, port: str | None = None, is_radian: bool = False, angles: Sequence[float] = HOME_ANGLES):
         self.port = port
         self.default_is_radian = is_radian
         self.joints = np.array(angles, dtype=float)  # rad
@@ -157,9 +155,7 @@ class ScriptedXArmAPI:
         self._connected = False
 
     # ------------------------------------------------------------------ SDK: reads
-    def get_servo_angle(
-        self, servo_id: int | None = None, is_radian: bool | None = None, is_real: bool = False
-    ):
+    def get_servo_angle(self, servo_id: int | None = None, is_radian: bool | None = None, is_real: bool = False):
         code = self._enter("get_servo_angle", is_radian=is_radian)
         if code is not None:
             return code, "scripted failure"
@@ -212,9 +208,7 @@ class ScriptedXArmAPI:
             self.joints = self._solve_ik(self._pose_in(mvpose, self._radian(is_radian)))
         return 0
 
-    def set_gripper_position(
-        self, pos, wait=False, speed=None, auto_enable=False, timeout=None, **kwargs
-    ) -> int:
+    def set_gripper_position(self, pos, wait=False, speed=None, auto_enable=False, timeout=None, **kwargs) -> int:
         code = self._enter("set_gripper_position", pos, wait=wait)
         if code is None:
             self.gripper_pulse, code = float(pos), 0

@@ -333,9 +333,7 @@ class XArm7(Robot):
         p_cmd = p_now + scale * (p_target - p_now)
         rpy_cmd, angle = cap_rotation_step(pose_now[3:], target[3:], self.config.max_ee_rot_step_rad)
         if angle > self.config.max_ee_rot_step_rad:
-            self._note(
-                "rotation_cap", f"rotation of {angle:.3f} rad capped at {self.config.max_ee_rot_step_rad}"
-            )
+            self._note("rotation_cap", f"rotation of {angle:.3f} rad capped at {self.config.max_ee_rot_step_rad}")
         pose_cmd = np.concatenate([p_cmd, rpy_cmd])
         if self.config.ee_ik_joint_check:
             q_now, q_cmd = link.read_joints(), link.inverse_kinematics(pose_cmd)

@@ -53,10 +53,7 @@ class XArm7KeyboardEE(Teleoperator):
     @property
     def is_connected(self) -> bool:
         return (
-            self.link is not None
-            and self.link.connected
-            and self.keyboard is not None
-            and self.keyboard.is_connected
+            self.link is not None and self.link.connected and self.keyboard is not None and self.keyboard.is_connected
         )
 
     @property
@@ -99,9 +96,7 @@ class XArm7KeyboardEE(Teleoperator):
         position = link.read_pose()[:3] + self.config.step_m * delta
         action: RobotAction = dict(zip(EE_KEYS, map(float, (*position, *self._rpy_hold)), strict=True))
         if self.config.use_gripper:
-            self._gripper_target = step_gripper(
-                self._gripper_target, keys["gripper"], self.config.gripper_step
-            )
+            self._gripper_target = step_gripper(self._gripper_target, keys["gripper"], self.config.gripper_step)
             action[GRIPPER_KEY] = self._gripper_target
         return action
 

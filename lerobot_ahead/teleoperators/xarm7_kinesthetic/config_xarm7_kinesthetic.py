@@ -43,6 +43,4 @@ class XArm7KinestheticConfig(TeleoperatorConfig):
         if not 0 < self.gripper_step <= 1:
             raise ValueError(f"gripper_step must be in (0, 1], got {self.gripper_step}.")
         if self.gripper_open_pulse == self.gripper_closed_pulse:
-            raise ValueError(
-                f"gripper_open_pulse and gripper_closed_pulse are both {self.gripper_open_pulse}."
-            )
+            raise ValueError(f"gripper_open_pulse and gripper_closed_pulse are both {self.gripper_open_pulse}.")

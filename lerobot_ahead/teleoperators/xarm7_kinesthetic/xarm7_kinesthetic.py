@@ -54,9 +54,7 @@ class XArm7Kinesthetic(Teleoperator):
 
     @property
     def is_connected(self) -> bool:
-        keyboard_ok = not self.config.keyboard_gripper or (
-            self.keyboard is not None and self.keyboard.is_connected
-        )
+        keyboard_ok = not self.config.keyboard_gripper or (self.keyboard is not None and self.keyboard.is_connected)
         return self.link is not None and self.link.connected and keyboard_ok
 
     @property
