@@ -9,6 +9,7 @@ import json
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 from lerobot.datasets.aggregate import aggregate_datasets
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -112,6 +113,9 @@ def test_features_shapes_units_stats_and_metadata(synthetic_source, tmp_path):
     for index in (0, 17, 35):  # the very frames of the source: videos copied, not re-encoded
         assert (dataset[index][WRIST] == source[index][WRIST]).all()
         assert dataset[index]["task"] == source[index]["task"]
+    episodes = pd.read_parquet(output / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    assert episodes[f"stats/{V_FRONT}/mean"].map(len).tolist() == [392] * 3  # per-episode stats: split/delete keep them
+    assert episodes["stats/episode_index/min"].map(lambda v: v[0]).tolist() == [0, 1, 2]  # re-indexed, then shifted
     metadata = json.loads((output / "meta" / "motion_features.json").read_text())
     assert metadata["estimator"] == {"name": "dis", "params": {"preset": "medium"}}
     assert metadata["units"]["velocity"] == "px/s" and metadata["skipped_episodes"] == []
@@ -213,8 +217,6 @@ def test_staging_of_other_settings_is_refused(synthetic_source, tmp_path):
 
 
 def test_video_file_groups_never_split_a_file():
-    import pandas as pd
-
     episodes = pd.DataFrame(
         {
             "videos/a/file": ["a0", "a0", "a1", "a1", "a2", "a2"],

@@ -1,8 +1,8 @@
 """Stage 2 of the enrichment: one LeRobotDataset v3 per group of episodes that share video files.
 
 Group ``g`` is written with LeRobot's own metadata writer (``LeRobotDatasetMetadata.create``,
-``save_episode_tasks``, ``save_episode``) so that ``aggregate_datasets`` (stage 3) merges it like
-any recorded dataset:
+``save_episode_tasks``, the episode-metadata writer ``dataset_tools`` uses, ``write_info``,
+``write_stats``) so that ``aggregate_datasets`` (stage 3) merges it like any recorded dataset:
 
 - data: the source rows of the group's kept episodes, re-indexed from 0, plus the motion columns
   of stage 1 (joined by episode and frame), in parquet files of at most the source's
@@ -181,31 +181,49 @@ def _link_videos(plan: Plan, kept: pd.DataFrame, root: Path) -> None:
                 target.symlink_to((plan.source_root / relative).resolve())
 
 
-def _write_batch(meta: Any, writer: _DataWriter, plan: Plan, batch: pd.DataFrame, sources: _GroupSources) -> None:
-    """Append the episodes of ``batch`` to the group dataset (data rows, then LeRobot's episode metadata)."""
+def _write_batch(
+    meta: Any, writer: _DataWriter, plan: Plan, batch: pd.DataFrame, sources: _GroupSources
+) -> list[dict[str, dict[str, np.ndarray]]]:
+    """Append the episodes of ``batch`` (data rows, then episode metadata); returns their stats.
+
+    Episode metadata goes through ``LeRobotDatasetMetadata._save_episode_metadata``, as LeRobot's own
+    ``dataset_tools`` write it: the public ``save_episode`` also rewrites ``info.json`` and the whole
+    ``stats.json`` after every episode, 0.1-0.2 s each with the 392-wide motion stats, which would
+    make a group of 100k episodes take hours. The caller writes both once, at the end.
+    """
+    from lerobot.utils.utils import flatten_dict
+
     keys = [key for video_key in plan.video_keys for key in motion_keys(video_key)]
     task_names = _source_task_names(plan)
+    batch_stats = []
     for episode in batch.to_dict("records"):
-        index, new_index = int(episode["episode_index"]), meta.total_episodes
-        first_row = meta.total_frames
+        index, new_index = int(episode["episode_index"]), meta.info.total_episodes
         tasks = list(sources.meta[index]["tasks"])
         meta.save_episode_tasks(tasks)
         task_map = {i: meta.get_task_index(name) for i, name in task_names.items() if name in tasks}
-        table = _episode_table(sources, index, keys, new_index, first_row, task_map)
+        table = _episode_table(sources, index, keys, new_index, meta.info.total_frames, task_map)
         chunk, file = writer.add(table.select(writer.schema.names).cast(writer.schema))
         videos = {
             f"videos/{video_key}/{name}": np.asarray(episode[f"videos/{video_key}/{name}"]).item()
             for video_key in plan.video_keys
             for name in ("chunk_index", "file_index", "from_timestamp", "to_timestamp")
         }
-        episode_meta = {"data/chunk_index": chunk, "data/file_index": file, **videos}
-        meta.save_episode(new_index, table.num_rows, tasks, _episode_stats(sources, index, table), episode_meta)
+        stats = _episode_stats(sources, index, table)
+        episode_dict = {"episode_index": new_index, "tasks": tasks, "length": table.num_rows}
+        episode_dict.update({"data/chunk_index": chunk, "data/file_index": file, **videos})
+        meta._save_episode_metadata({**episode_dict, **flatten_dict({"stats": stats})})
+        meta.info.total_episodes += 1
+        meta.info.total_frames += table.num_rows
+        batch_stats.append(stats)
+    return batch_stats
 
 
 def write_group_dataset(layout: StagingLayout, plan: Plan, group: int, kept: pd.DataFrame) -> None:
     """Write group ``group`` (its kept episodes ``kept``, rows of the plan) to a temporary folder."""
+    from lerobot.datasets.compute_stats import aggregate_stats
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
     from lerobot.datasets.feature_utils import get_hf_features_from_features
+    from lerobot.datasets.io_utils import write_info, write_stats
 
     src = plan.source
     root = layout.group(group).with_name(layout.group(group).name + ".tmp")
@@ -223,11 +241,16 @@ def write_group_dataset(layout: StagingLayout, plan: Plan, group: int, kept: pd.
     )
     schema = get_hf_features_from_features(meta.features).arrow_schema
     writer = _DataWriter(root, meta.data_path, schema, src["data_files_size_in_mb"], src["chunks_size"])
+    stats: list[dict] = []  # the running aggregate, then one batch of episode stats
     for start in range(0, len(kept), EPISODES_PER_BATCH):
         batch = kept.iloc[start : start + EPISODES_PER_BATCH]
-        _write_batch(meta, writer, plan, batch, _GroupSources(layout, plan, batch))
+        stats = [aggregate_stats(stats + _write_batch(meta, writer, plan, batch, _GroupSources(layout, plan, batch)))]
     writer.close()
     meta.finalize()
+    meta.info.total_tasks = len(meta.tasks)
+    meta.info.splits = {"train": f"0:{meta.info.total_episodes}"}
+    write_info(meta.info, root)
+    write_stats(stats[0], root)
     _link_videos(plan, kept, root)
 
 
