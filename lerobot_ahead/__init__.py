@@ -17,6 +17,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from lerobot_ahead import envs, robots, teleoperators  # noqa: F401  (registration side effects)
-from lerobot_ahead.policies import minivla  # noqa: F401
+from lerobot_ahead.policies import ahead, minivla  # noqa: F401
 
 __version__ = "0.1.0"

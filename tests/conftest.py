@@ -1,5 +1,47 @@
 """Shared test setup: headless MuJoCo rendering through EGL (osmesa and glfw fail on these machines)."""
 
 import os
+from pathlib import Path
+
+import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def save_tiny_act_policy(path: Path) -> None:
+    """A small untrained ACT (no pretrained backbone download) for dyn_conveyor, saved with its processors."""
+    from lerobot.configs import FeatureType
+    from lerobot.envs.utils import env_to_policy_features
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.policies.factory import make_policy, make_pre_post_processors
+
+    from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+
+    features = env_to_policy_features(DynConveyorEnvConfig())
+    cfg = ACTConfig(
+        pretrained_backbone_weights=None,
+        dim_model=32,
+        n_heads=2,
+        dim_feedforward=64,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        chunk_size=5,
+        n_action_steps=5,
+        use_vae=False,
+        device="cpu",
+        push_to_hub=False,
+        input_features={k: v for k, v in features.items() if v.type is not FeatureType.ACTION},
+        output_features={k: v for k, v in features.items() if v.type is FeatureType.ACTION},
+    )
+    policy = make_policy(cfg, env_cfg=DynConveyorEnvConfig())
+    preprocessor, postprocessor = make_pre_post_processors(cfg)
+    for part in (policy, preprocessor, postprocessor):
+        part.save_pretrained(path)
+
+
+@pytest.fixture(scope="session")
+def tiny_act_policy(tmp_path_factory) -> Path:
+    """Path of a saved tiny untrained ACT checkpoint for dyn_conveyor (built once per session)."""
+    path = tmp_path_factory.mktemp("tiny_act") / "policy"
+    save_tiny_act_policy(path)
+    return path

@@ -66,7 +66,6 @@ class MiniVLABackbone(FrozenVLABackbone):
     def encode_instruction(self, instructions: list[str]) -> InstructionEmbedding:
         return self.policy.encode_instruction(instructions)
 
-    @torch.no_grad()
     def decode_actions(
         self, patch_tokens: torch.Tensor, instruction: InstructionEmbedding, state: torch.Tensor | None
     ) -> torch.Tensor:
@@ -77,4 +76,6 @@ class MiniVLABackbone(FrozenVLABackbone):
                 f"minivla decodes a ({self.grid.num_patches}, {self.token_dim}) token grid; got "
                 f"{tuple(patch_tokens.shape[1:])}"
             )
+        # No torch.no_grad here: the weights are frozen, but AHEAD's alignment stage (paper Eq.
+        # alignment-loss) back-propagates the action error through the decoder into its input tokens.
         return self.policy.model.decode_actions(patch_tokens, instruction, state)

@@ -42,9 +42,12 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(dim, ff_dim), nn.GELU(), nn.Linear(ff_dim, dim))
         self.drop = nn.Dropout(dropout)
 
-    def forward(self, x: Tensor, memory: Tensor | None = None, memory_keep: Tensor | None = None) -> Tensor:
+    def forward(
+        self, x: Tensor, memory: Tensor | None = None, memory_keep: Tensor | None = None, keep: Tensor | None = None
+    ) -> Tensor:
+        """``keep`` (B, T) masks padded positions of ``x`` as keys of the self-attention."""
         h = self.norm1(x)
-        x = x + self.drop(self.self_attn(h, h))
+        x = x + self.drop(self.self_attn(h, h, keep))
         if self.cross_attn is not None:
             x = x + self.drop(self.cross_attn(self.norm2(x), memory, memory_keep))
         return x + self.drop(self.mlp(self.norm3(x)))

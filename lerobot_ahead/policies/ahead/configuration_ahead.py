@@ -1,0 +1,202 @@
+"""Configuration of the AHEAD policy (`--policy.type=ahead`).
+
+Paper: Section 4 and Appendix A; every default is the paper's (Table "hyperparameters", Appendix A
+"Architecture Details", "Language-and-Motion Saliency Details", "Kinematic Update Derivation").
+Where the paper is silent the choice is written next to the field and kept configurable.
+
+AHEAD wraps a frozen VLA (``backbone_path``, loaded by reference, never copied into the checkpoint)
+with a small latent world model: language-and-motion saliency selects tokens, a transformer encoder
+compresses them into a latent, conditional flow matching rolls the latent forward under kinematic
+conditioning with adaptive halting, and an MLP decoder plus a per-token alignment layer give the
+future tokens that are spliced into the grid for the frozen action decoder.
+"""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.optim.optimizers import AdamWConfig
+from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
+
+BACKBONE_ADAPTERS = ("minivla",)
+STAGES = ("world_model", "alignment")
+EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
+
+
+@PreTrainedConfig.register_subclass("ahead")
+@dataclass
+class AheadConfig(PreTrainedConfig):
+    """Attributes (paper defaults unless noted):
+
+    backbone_path: the frozen VLA, a local checkpoint folder or a Hub repo id (by reference).
+    backbone_adapter: which :class:`FrozenVLABackbone` adapter loads it.
+    backbone_revision: Hub revision of the backbone.
+    camera_key: the fixed third-person camera the VLA reads.
+    stage: ``world_model`` (encoder, dynamics, decoder, saliency: flow matching + reconstruction,
+        Eq. pretrain-loss) or ``alignment`` (alignment layer only, through the frozen decoder, Eq.
+        alignment-loss). The two are trained separately (Appendix A "Feature Alignment Layer").
+    motion_estimator / motion_estimator_params: flow at inference (DIS on CPU; the paper's RAFT is
+        the GPU option, see lerobot_ahead.motion).
+    velocity_scale_px_s / acceleration_scale_px_s2: divide V and A before they are concatenated to a
+        token (our choice: px/s values of order 10-100 would otherwise swamp unit-scale tokens).
+    alpha_motion, saliency_threshold, dilation: Eq. motion-saliency (0.5, 0.2, 1 token).
+    tau_flow: px/s, 99th percentile of per-token |V| on static scenes (``lerobot-ahead-calibrate``).
+    max_selected_tokens: compute bound on |S| (the paper reports 30-60 selected of 196; ours keeps
+        the most salient ones if more pass the threshold).
+    saliency_change_threshold: training target of the saliency head (our choice; the paper does not
+        say how the cross-attention is supervised): a token is salient if its VLA token changes by
+        more than this fraction of its norm somewhere over the training horizon.
+    encoder_*: 4 layers, 256 hidden, 8 heads; latent_dim d_z = 256.
+    dynamics_hidden / dynamics_blocks / motion_condition_dim: flow-matching network size.
+    euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
+    velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
+    tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
+    decoder_hidden, alignment_hidden: MLP widths.
+    execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
+        (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
+    fps: control rate (dt = 1/fps in the kinematic update V_k = V_0 + A k dt).
+    """
+
+    # Frozen VLA
+    backbone_path: str = ""
+    backbone_adapter: str = "minivla"
+    backbone_revision: str | None = None
+    camera_key: str = "observation.images.front"
+    stage: str = "world_model"
+
+    # Inputs / outputs
+    n_obs_steps: int = 1
+    chunk_size: int = 8
+    n_action_steps: int = 1
+    execution_mode: str = "retarget"
+    fps: float = 30.0
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.IDENTITY,
+            # state/action use the frozen VLA's own statistics (processor_ahead); tokens and motion are
+            # read raw (the world model works in the VLA's feature space, Section 4.2).
+            "STATE": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,
+        }
+    )
+
+    # Motion (Section 4.1, Appendix A "Motion Estimation Details")
+    motion_estimator: str = "dis"
+    motion_estimator_params: dict = field(default_factory=lambda: {"preset": "fast"})
+    velocity_scale_px_s: float = 100.0
+    acceleration_scale_px_s2: float = 1000.0
+
+    # Saliency (Section 4.1, Eq. motion-saliency; Appendix A)
+    saliency_dim: int = 128
+    saliency_heads: int = 4
+    alpha_motion: float = 0.5
+    saliency_threshold: float = 0.2
+    dilation: int = 1
+    tau_flow: float | None = None
+    max_selected_tokens: int = 64
+    saliency_change_threshold: float = 0.05
+
+    # Encoder (Appendix A "Architecture Details", Eq. encoder)
+    encoder_layers: int = 4
+    encoder_dim: int = 256
+    encoder_heads: int = 8
+    encoder_ff_dim: int = 768
+    latent_dim: int = 256
+
+    # Flow-matching dynamics (Section 4.2, Eqs. dynamics and kinematic-update)
+    dynamics_hidden: int = 384
+    dynamics_blocks: int = 2
+    motion_condition_dim: int = 64
+    euler_steps: int = 5
+    n_samples: int = 5
+    k_max: int = 10
+    k_train: int = 8
+    velocity_noise: float = 0.05
+
+    # Halting (Section 4.3, Eq. variance)
+    tau_u: float | None = None
+
+    # Decoder and alignment (Appendix A Eqs. decoder, grid-reassembly; "Feature Alignment Layer")
+    decoder_hidden: int = 512
+    alignment_hidden: int = 256
+
+    # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
+    dropout: float = 0.0
+    saliency_loss_weight: float = 0.1
+    optimizer_lr: float = 3e-4
+    optimizer_betas: tuple[float, float] = (0.9, 0.999)
+    optimizer_weight_decay: float = 1e-2
+    optimizer_grad_clip_norm: float = 1.0
+    scheduler_warmup_steps: int = 2000
+    scheduler_decay_steps: int = 200_000
+    scheduler_decay_lr: float = 3e-6
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.backbone_adapter not in BACKBONE_ADAPTERS:
+            raise ValueError(
+                f"--policy.backbone_adapter={self.backbone_adapter!r} is not known; "
+                f"valid: {', '.join(BACKBONE_ADAPTERS)}"
+            )
+        if self.stage not in STAGES:
+            raise ValueError(f"--policy.stage={self.stage!r} is not known; valid: {', '.join(STAGES)}")
+        if self.execution_mode not in EXECUTION_MODES:
+            raise ValueError(
+                f"--policy.execution_mode={self.execution_mode!r} is not known; valid: {', '.join(EXECUTION_MODES)}"
+            )
+        if self.execution_mode == "retarget":
+            self.n_action_steps = 1
+        elif self.execution_mode == "open_loop":
+            self.n_action_steps = self.chunk_size
+        for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--policy.{name}={getattr(self, name)} must be >= 1")
+        if self.n_samples < 2:
+            raise ValueError("--policy.n_samples must be >= 2: the halting uncertainty is a sample variance")
+        if self.encoder_dim % self.encoder_heads:
+            raise ValueError(
+                f"--policy.encoder_dim={self.encoder_dim} must be divisible by "
+                f"--policy.encoder_heads={self.encoder_heads}"
+            )
+        if not 1 <= self.n_action_steps <= self.chunk_size:
+            raise ValueError(f"--policy.n_action_steps={self.n_action_steps} must be in [1, {self.chunk_size}]")
+
+    def validate_features(self) -> None:
+        if self.action_feature is None:
+            raise ValueError("ahead needs an `action` feature (the frozen VLA's action space)")
+        if self.robot_state_feature is None:
+            raise ValueError("ahead needs `observation.state` (the frozen VLA decodes from proprioception too)")
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.fps
+
+    def get_optimizer_preset(self) -> AdamWConfig:
+        return AdamWConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            weight_decay=self.optimizer_weight_decay,
+            grad_clip_norm=self.optimizer_grad_clip_norm,
+        )
+
+    def get_scheduler_preset(self) -> CosineDecayWithWarmupSchedulerConfig:
+        return CosineDecayWithWarmupSchedulerConfig(
+            peak_lr=self.optimizer_lr,
+            decay_lr=self.scheduler_decay_lr,
+            num_warmup_steps=self.scheduler_warmup_steps,
+            num_decay_steps=self.scheduler_decay_steps,
+        )
+
+    @property
+    def observation_delta_indices(self) -> list[int]:
+        """Frames t..t+K_train. Motion at t (from frames t-2..t) is a precomputed dataset feature
+        (``lerobot-ahead-enrich-motion``), so the past frames themselves are not requested; the future
+        tokens t+1..t+K_train are the targets (Eq. pretrain-loss)."""
+        return list(range(self.k_train + 1))
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None

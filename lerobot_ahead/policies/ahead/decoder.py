@@ -1,0 +1,58 @@
+"""From the predicted latent back to the frozen VLA's token grid.
+
+Paper: Appendix A "Architecture Details" (Eqs. decoder and grid-reassembly) and "Feature Alignment
+Layer" (Eq. alignment-loss).
+
+- :class:`TokenDecoder` (``g_dec``): an MLP that reconstructs each selected token from the latent
+  ``z_{t+k}`` and the token's grid position. It also reads the token's current value ``v_t[i]`` and
+  predicts the change (residual form; our choice: with one latent vector per scene, asking the MLP to
+  regenerate every detail of 30-60 tokens from ``z`` alone would blur them, and the static part of a
+  selected token is already known).
+- :class:`FeatureAlignment` (``g_align``): per-token two-layer MLP with GELU and a residual; the
+  last layer starts at zero, so an untrained alignment is the identity.
+- :func:`splice`: Eq. grid-reassembly, predicted tokens at the selected positions, the current
+  observation's tokens everywhere else.
+"""
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_ahead.policies.ahead.encoder import GridPositionEmbedding
+
+
+class TokenDecoder(nn.Module):
+    def __init__(self, latent_dim: int, token_dim: int, grid: tuple[int, int], hidden: int = 512) -> None:
+        super().__init__()
+        position_dim = 64
+        self.position = GridPositionEmbedding(grid, position_dim)
+        self.token_norm = nn.LayerNorm(token_dim)
+        self.net = nn.Sequential(
+            nn.Linear(latent_dim + position_dim + token_dim, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, hidden),
+            nn.GELU(),
+            nn.Linear(hidden, token_dim),
+        )
+
+    def forward(self, latent: Tensor, current: Tensor, index: Tensor) -> Tensor:
+        """``latent (B, d_z)``, current selected tokens ``(B, S, d)``, ``index (B, S)`` -> ``(B, S, d)``."""
+        z = latent[:, None, :].expand(-1, current.shape[1], -1)
+        h = torch.cat([z, self.position(index), self.token_norm(current)], dim=-1)
+        return current + self.net(h)
+
+
+class FeatureAlignment(nn.Module):
+    def __init__(self, token_dim: int, hidden: int = 256) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(token_dim, hidden), nn.GELU(), nn.Linear(hidden, token_dim))
+        nn.init.zeros_(self.net[-1].weight)
+        nn.init.zeros_(self.net[-1].bias)
+
+    def forward(self, tokens: Tensor) -> Tensor:
+        return tokens + self.net(tokens)
+
+
+def splice(current: Tensor, predicted: Tensor, index: Tensor, keep: Tensor) -> Tensor:
+    """Eq. grid-reassembly: ``current (B, N, d)`` with ``predicted (B, S, d)`` written at ``index`` where ``keep``."""
+    values = torch.where(keep[..., None], predicted, current.gather(1, index[..., None].expand_as(predicted)))
+    return current.scatter(1, index[..., None].expand_as(values), values)

@@ -1,0 +1,125 @@
+"""Flow-matching latent dynamics with analytical kinematic conditioning.
+
+Paper: Section 4.2 (Eqs. dynamics and kinematic-update), Appendix A "Alternative Architectures"
+(5 Euler steps, S = 5 samples in parallel) and "Kinematic Update Derivation" (per-sample velocity
+noise sigma = 0.05 |V_i|).
+
+``z_{t+k} ~ p(z_{t+k} | z_{t+k-1}, V_k^(S), A^(S))`` with ``V_k = V_0 + A k dt``.
+
+Time convention (conditional flow matching, rectified-flow path; tested): flow time ``tau`` runs
+from 0 (noise) to 1 (data). ``x_0 ~ N(0, I)``, ``x_1 = z_{t+k}``, ``x_tau = (1 - tau) x_0 + tau x_1``;
+the network regresses the constant velocity ``u = x_1 - x_0`` at ``(x_tau, tau)``; sampling
+integrates ``dx/dtau = u_theta(x, tau | c)`` forward from ``tau = 0`` to 1 with ``euler_steps``
+Euler steps of size ``1 / euler_steps``. ``x_tau + (1 - tau) u_theta`` is the one-step estimate of
+``x_1`` (used by the reconstruction loss during training).
+
+The motion condition: each selected token's ``[V_k; A]`` (scaled) plus its grid position goes
+through a per-token MLP, then masked mean and max pooling over the selection give one condition
+vector per sample (the latent is one vector per scene, see encoder.py).
+"""
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+from lerobot_ahead.policies.ahead.encoder import GridPositionEmbedding
+
+
+def kinematic_velocity(velocity: Tensor, acceleration: Tensor, k: int | Tensor, dt: float) -> Tensor:
+    """Eq. kinematic-update: ``V_k = V_0 + A k dt`` (px/s, px/s^2, seconds)."""
+    if isinstance(k, Tensor):
+        k = k.to(velocity.dtype).view(-1, *([1] * (velocity.ndim - 1)))
+    return velocity + acceleration * k * dt
+
+
+def velocity_noise(velocity: Tensor, sigma: float, generator: torch.Generator | None = None) -> Tensor:
+    """``V + sigma |V| eps`` per token (Appendix A): samples diverge where the future is velocity-sensitive."""
+    if sigma <= 0:
+        return velocity
+    speed = velocity.norm(dim=-1, keepdim=True)
+    eps = torch.randn(velocity.shape, generator=generator, device=velocity.device, dtype=velocity.dtype)
+    return velocity + sigma * speed * eps
+
+
+class TimeEmbedding(nn.Module):
+    """Sinusoidal features of the flow time ``tau`` in [0, 1], then an MLP."""
+
+    def __init__(self, dim: int = 64) -> None:
+        super().__init__()
+        self.dim = dim
+        self.mlp = nn.Sequential(nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, dim))
+
+    def forward(self, tau: Tensor) -> Tensor:
+        half = self.dim // 2
+        freqs = torch.exp(-math.log(1000.0) * torch.arange(half, device=tau.device, dtype=tau.dtype) / half)
+        angles = tau[:, None] * 1000.0 * freqs[None]
+        return self.mlp(torch.cat([angles.sin(), angles.cos()], dim=-1))
+
+
+class MotionCondition(nn.Module):
+    """Per-token ``[V_k; A]`` + position -> pooled condition vector (module docstring)."""
+
+    def __init__(self, grid: tuple[int, int], dim: int = 64) -> None:
+        super().__init__()
+        self.position = GridPositionEmbedding(grid, dim)
+        self.token = nn.Sequential(nn.Linear(4, dim), nn.GELU(), nn.Linear(dim, dim))
+        self.out = nn.Linear(2 * dim, dim)
+
+    def forward(self, motion: Tensor, index: Tensor, keep: Tensor) -> Tensor:
+        """``motion (B, S, 4)`` scaled ``[V_k; A]``, ``index/keep (B, S)`` -> ``(B, dim)``."""
+        h = self.token(motion) + self.position(index)  # (B, S, dim)
+        weight = keep.unsqueeze(-1).to(h.dtype)
+        mean = (h * weight).sum(1) / weight.sum(1).clamp(min=1.0)
+        peak = h.masked_fill(~keep.unsqueeze(-1), -1e4).amax(1)
+        peak = torch.where(keep.any(1, keepdim=True), peak, torch.zeros_like(peak))
+        return self.out(torch.cat([mean, peak], dim=-1))
+
+
+class ResidualBlock(nn.Module):
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, dim), nn.GELU(), nn.Linear(dim, dim))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x + self.net(x)
+
+
+class FlowMatchingDynamics(nn.Module):
+    """The velocity field ``u_theta(x_tau, tau | z_prev, motion)`` and its Euler sampler."""
+
+    def __init__(
+        self, latent_dim: int, grid: tuple[int, int], hidden: int = 384, blocks: int = 2, condition_dim: int = 64
+    ) -> None:
+        super().__init__()
+        self.latent_dim = latent_dim
+        self.motion = MotionCondition(grid, condition_dim)
+        self.time = TimeEmbedding(condition_dim)
+        self.input = nn.Linear(2 * latent_dim + 2 * condition_dim, hidden)
+        self.blocks = nn.Sequential(*(ResidualBlock(hidden) for _ in range(blocks)))
+        self.output = nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, latent_dim))
+
+    def velocity(self, x: Tensor, tau: Tensor, previous: Tensor, condition: Tensor) -> Tensor:
+        """``x (B, d_z)`` at flow time ``tau (B,)``, previous latent and pooled motion condition."""
+        h = self.input(torch.cat([x, previous, condition, self.time(tau)], dim=-1))
+        return self.output(self.blocks(h))
+
+    def sample(
+        self, previous: Tensor, condition: Tensor, steps: int, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """Integrate from noise at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps."""
+        x = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
+        h = 1.0 / steps
+        for step in range(steps):
+            tau = torch.full((x.shape[0],), step * h, device=x.device, dtype=x.dtype)
+            x = x + h * self.velocity(x, tau, previous, condition)
+        return x
+
+    def loss(self, target: Tensor, previous: Tensor, condition: Tensor) -> tuple[Tensor, Tensor]:
+        """Conditional flow-matching loss per sample ``(B,)`` and the one-step estimate of ``x_1``."""
+        noise = torch.randn_like(target)
+        tau = torch.rand(target.shape[0], device=target.device, dtype=target.dtype)
+        x_tau = (1 - tau[:, None]) * noise + tau[:, None] * target
+        predicted = self.velocity(x_tau, tau, previous, condition)
+        loss = (predicted - (target - noise)).pow(2).mean(-1)
+        return loss, x_tau + (1 - tau[:, None]) * predicted

@@ -1,0 +1,286 @@
+"""`--policy.type=ahead`: the AHEAD predict-then-act policy around a frozen VLA.
+
+Paper: Section 4 (method), Appendix A (details). The frozen VLA (``backbone_path``) is loaded by
+reference through its adapter (:mod:`lerobot_ahead.backbones`), kept out of the module registry
+(never saved, never in the optimizer, never overwritten by ``load_state_dict``), and moved along with
+the policy by ``_apply``. The trained parts are :class:`AheadWorldModel`.
+
+Training (``forward``) reads frames t..t+K_train of the cached VLA tokens (``observation.vla_tokens``,
+written once by ``lerobot-ahead-cache-tokens``: the paper's Phase 1) and of the motion features
+(``observation.motion.<camera>.velocity|acceleration``, ``lerobot-ahead-enrich-motion``); a dataset
+without tokens but with the camera's frames is encoded on the fly (slow: 9 video frames per sample).
+``stage=world_model`` trains saliency, encoder, dynamics and decoder; ``stage=alignment`` only the
+alignment layer, through the frozen action decoder (Eq. alignment-loss).
+
+Inference (``select_action``): per-environment motion buffer (motion_buffer.py), frozen encoder,
+world-model prediction with adaptive halting, splice, frozen action decoder; the execution mode
+(retarget, open-loop, chunked replan) decides when to re-query. ``last_diagnostics`` holds, per step,
+the realized K, the u_k curve, |S| and the saliency mask. An action that is not finite is never
+returned: AHEAD falls back to the VLA's own action on the current tokens (logged), and raises if that
+is not finite either.
+"""
+
+import logging
+from collections import deque
+from dataclasses import dataclass
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import OBS_STATE
+from torch import Tensor
+
+from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone, InstructionEmbedding
+from lerobot_ahead.datasets.motion_features import motion_keys
+from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
+from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.ahead.decoder import splice
+from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
+from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
+
+PAPER_PARAMETERS_M = {"encoder": 2.6, "dynamics": 1.1, "decoder": 0.8, "saliency": 0.3, "alignment": 0.1}
+
+
+class AheadInputError(ValueError):
+    """A batch or dataset AHEAD cannot use; the message names the missing piece and the command that adds it."""
+
+
+def load_backbone(config: AheadConfig) -> FrozenVLABackbone:
+    """The frozen VLA named by ``config.backbone_path`` through its adapter (clear errors on bad paths)."""
+    if not config.backbone_path:
+        raise BackboneError(
+            "--policy.backbone_path is empty: give the frozen VLA's checkpoint folder or Hub id, e.g. "
+            "--policy.backbone_path=checkpoints/minivla_static"
+        )
+    if config.backbone_adapter == "minivla":
+        from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone
+
+        return MiniVLABackbone.from_pretrained(config.backbone_path, revision=config.backbone_revision)
+    raise BackboneError(f"no adapter {config.backbone_adapter!r}")
+
+
+@dataclass
+class StepDiagnostics:
+    """What one AHEAD step did, per environment (for people; see scripts/ahead_diagnostics.py)."""
+
+    horizon: Tensor  # (B,) realized K
+    uncertainty: Tensor  # (B, k_run) u_k
+    selected: Tensor  # (B,) |S|
+    saliency: Tensor  # (B, N) M
+    fallback: bool  # the VLA's own action was used because the prediction was not finite
+
+
+class AheadPolicy(PreTrainedPolicy):
+    config_class = AheadConfig
+    name = "ahead"
+
+    def __init__(self, config: AheadConfig, dataset_meta=None, **kwargs) -> None:
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        backbone = load_backbone(config).eval()
+        object.__setattr__(self, "backbone", backbone)  # frozen, outside the registry (DESIGN.md)
+        grid = (backbone.grid.rows, backbone.grid.cols)
+        instruction_dim = backbone.encode_instruction(["pick up the object"]).tokens.shape[-1]
+        self.model = AheadWorldModel(config, backbone.token_dim, instruction_dim, grid)
+        self.velocity_key, self.acceleration_key = motion_keys(config.camera_key)
+        self.set_stage(config.stage)
+        if dataset_meta is not None:
+            check_training_dataset(config, dataset_meta, backbone)
+        self._motion = BatchedMotionBuffer(
+            config.motion_estimator, config.motion_estimator_params, config.fps, backbone.grid.patch_size
+        )
+        self.last_diagnostics: StepDiagnostics | None = None
+        self.reset()
+
+    # ----- bookkeeping -----
+    def _apply(self, fn, *args, **kwargs):
+        super()._apply(fn, *args, **kwargs)
+        self.backbone._apply(fn, *args, **kwargs)
+        return self
+
+    def set_stage(self, stage: str) -> None:
+        """World-model stage trains everything but the alignment layer; alignment stage only that layer."""
+        self.config.stage = stage
+        for name, part in self.model.named_children():
+            part.requires_grad_((name == "alignment") == (stage == "alignment"))
+
+    def get_optim_params(self) -> list[torch.nn.Parameter]:
+        return [p for p in self.model.parameters() if p.requires_grad]
+
+    def parameter_table(self) -> list[tuple[str, int, float]]:
+        """(component, our parameters, the paper's in millions) for the paper's breakdown."""
+        ours = self.model.component_parameters()
+        return [(name, count, PAPER_PARAMETERS_M[name]) for name, count in ours.items()]
+
+    def reset(self) -> None:
+        self._action_queue: deque[Tensor] = deque(maxlen=self.config.chunk_size)
+        self._queried = False
+        self._last_action: Tensor | None = None
+        self._motion.reset()
+
+    def instruction(self, batch: dict) -> InstructionEmbedding:
+        tasks = batch.get("task")
+        if tasks is None:
+            raise AheadInputError("the batch has no `task` (instruction text); LeRobot's env and dataset provide it")
+        n = self._batch_size(batch)
+        instructions = [tasks] * n if isinstance(tasks, str) else list(tasks)
+        return self.backbone.encode_instruction(instructions)
+
+    def _batch_size(self, batch: dict) -> int:
+        return batch[OBS_STATE].shape[0]
+
+    # ----- training -----
+    def _training_tensors(self, batch: dict) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        cfg, grid = self.config, self.backbone.grid
+        n = grid.num_patches
+        if OBS_VLA_TOKENS in batch:
+            tokens = batch[OBS_VLA_TOKENS]
+            b, t = tokens.shape[:2]
+            if tokens.shape[-1] != n * self.backbone.token_dim:
+                raise AheadInputError(
+                    f"{OBS_VLA_TOKENS} has {tokens.shape[-1]} values per frame but the backbone's grid is "
+                    f"{n} x {self.backbone.token_dim}: the tokens were cached with another backbone; rerun "
+                    "lerobot-ahead-cache-tokens with --backbone.path=<this policy's backbone_path>"
+                )
+            tokens = tokens.view(b, t, n, self.backbone.token_dim)
+        elif cfg.camera_key in batch:
+            frames = batch[cfg.camera_key]  # (B, T, 3, H, W)
+            b, t = frames.shape[:2]
+            with torch.no_grad():
+                pixels = self.backbone.preprocess_images(frames.flatten(0, 1))
+                tokens = self.backbone.encode_patches(pixels).view(b, t, n, -1)
+        else:
+            raise AheadInputError(
+                f"the batch has neither {OBS_VLA_TOKENS} nor {cfg.camera_key}: cache the VLA tokens with "
+                "lerobot-ahead-cache-tokens (fast) or keep the camera in the dataset"
+            )
+        for key in (self.velocity_key, self.acceleration_key):
+            if key not in batch:
+                raise AheadInputError(
+                    f"the dataset has no motion feature {key}: add it with lerobot-ahead-enrich-motion "
+                    "(--dataset.repo_id=<this dataset> --output.repo_id=<enriched>), then train on the output"
+                )
+        velocity = batch[self.velocity_key].view(b, t, n, 2)
+        acceleration = batch[self.acceleration_key].view(b, t, n, 2)
+        if not (torch.isfinite(velocity).all() and torch.isfinite(acceleration).all()):
+            raise AheadInputError("motion features contain NaN or inf: recompute them with lerobot-ahead-enrich-motion")
+        pad_key = f"{OBS_VLA_TOKENS}_is_pad" if OBS_VLA_TOKENS in batch else f"{cfg.camera_key}_is_pad"
+        valid = ~batch[pad_key] if pad_key in batch else torch.ones(b, t, dtype=torch.bool, device=tokens.device)
+        return tokens, velocity, acceleration, valid
+
+    def forward(self, batch: dict) -> tuple[Tensor, dict]:
+        tokens, velocity, acceleration, valid = self._training_tensors(batch)
+        instruction = self.instruction(batch)
+        if self.config.stage == "alignment":
+            state = batch[OBS_STATE]
+            state = state[:, 0] if state.ndim == 3 else state
+            loss = self.alignment_loss(tokens, velocity, acceleration, valid, instruction, state)
+            return loss, {"alignment": loss.item()}
+        losses = self.model.world_model_losses(tokens, velocity, acceleration, valid, instruction)
+        return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
+
+    def alignment_loss(
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        valid: Tensor,
+        instruction: InstructionEmbedding,
+        state: Tensor,
+    ) -> Tensor:
+        """Eq. alignment-loss: ``|| pi(splice(g_align(v^_{t+k}))) - pi(v_{t+k}) ||^2`` for a random k per sample."""
+        b, horizon = tokens.shape[0], tokens.shape[1] - 1
+        k = torch.randint(1, horizon + 1, (b,), device=tokens.device)
+        rows = torch.arange(b, device=tokens.device)
+        with torch.no_grad():
+            decoded, selection = self.model.decoded_rollout(
+                tokens[:, 0], velocity[:, 0], acceleration[:, 0], instruction, horizon
+            )  # (B, K, S, d)
+            target = self.backbone.decode_actions(tokens[rows, k], instruction, state)
+        predicted = splice(tokens[:, 0], self.model.alignment(decoded[rows, k - 1]), selection.index, selection.keep)
+        actions = self.backbone.decode_actions(predicted, instruction, state)
+        error = (actions - target).pow(2).mean((1, 2))
+        weight = valid[rows, k].to(error.dtype)
+        return (error * weight).sum() / weight.sum().clamp(min=1.0)
+
+    # ----- inference -----
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict, **kwargs) -> Tensor:
+        """One AHEAD step on the current frame of every environment -> action chunk ``(B, chunk, A)``."""
+        self.eval()
+        images = batch.get(self.config.camera_key)
+        if images is None:
+            raise AheadInputError(f"the observation has no {self.config.camera_key}; set --policy.camera_key")
+        if images.ndim == 5:  # (B, T, 3, H, W) from a windowed caller: the newest frame
+            images = images[:, -1]
+        velocity, acceleration = self._motion.update(images)
+        instruction = self.instruction(batch)
+        state = batch[OBS_STATE]
+        tokens = self.backbone.encode_patches(self.backbone.preprocess_images(images))
+        prediction = self.model.predict(tokens, velocity, acceleration, instruction)
+        actions = self.backbone.decode_actions(prediction.tokens, instruction, state)
+        fallback = not bool(torch.isfinite(actions).all())
+        if fallback:
+            logging.warning("AHEAD: the predicted tokens gave a non-finite action; using the VLA's own action")
+            actions = self.backbone.decode_actions(tokens, instruction, state)
+            if not torch.isfinite(actions).all():
+                raise FloatingPointError("the frozen VLA decoded a non-finite action from the current observation")
+        selection, saliency = prediction.selection, prediction.saliency
+        self.last_diagnostics = StepDiagnostics(
+            prediction.horizon, prediction.uncertainty, selection.counts, saliency.scores, fallback
+        )
+        return actions
+
+    @torch.no_grad()
+    def select_action(self, batch: dict, **kwargs) -> Tensor:
+        """Retarget: every step; chunked replan: at the end of each chunk; open-loop: once per episode.
+
+        The motion buffer sees every frame, also the steps that reuse a queued action, so velocity and
+        acceleration always come from consecutive frames.
+        """
+        mode = self.config.execution_mode
+        images = batch.get(self.config.camera_key)
+        if self._action_queue and images is not None and mode != "retarget":
+            self._motion.update(images if images.ndim == 4 else images[:, -1])
+        elif not self._action_queue:
+            if mode == "open_loop" and self._queried:
+                if images is not None:
+                    self._motion.update(images if images.ndim == 4 else images[:, -1])
+                return self._last_action  # the chunk is done: hold its last action
+            chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
+            self._action_queue.extend(chunk.transpose(0, 1))
+            self._queried = True
+        action = self._action_queue.popleft()
+        self._last_action = action
+        return action
+
+
+def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVLABackbone) -> None:
+    """Refuse a training dataset whose motion features are missing or whose tokens belong to another backbone."""
+    features = dataset_meta.features
+    velocity_key, acceleration_key = motion_keys(config.camera_key)
+    missing = [k for k in (velocity_key, acceleration_key) if k not in features]
+    if missing:
+        raise AheadInputError(
+            f"dataset {dataset_meta.repo_id} has no motion features {missing}: add them with "
+            f"lerobot-ahead-enrich-motion --dataset.repo_id={dataset_meta.repo_id} --output.repo_id=<new id>"
+        )
+    expected = backbone.grid.num_patches * 2
+    if tuple(features[velocity_key]["shape"]) != (expected,):
+        raise AheadInputError(
+            f"{velocity_key} has shape {features[velocity_key]['shape']} but the backbone's token grid is "
+            f"{backbone.grid.rows}x{backbone.grid.cols} (expects ({expected},)): recompute the motion features "
+            f"with --patch_size={backbone.grid.patch_size} --image_size={backbone.grid.image_size[0]}"
+        )
+    if OBS_VLA_TOKENS in features:
+        info = read_token_cache_info(dataset_meta.root)
+        expected_fingerprint = backbone_fingerprint(config.backbone_path, config.backbone_revision)
+        if info is not None and info.fingerprint != expected_fingerprint:
+            raise AheadInputError(
+                f"dataset {dataset_meta.repo_id} caches tokens of backbone {info.backbone_path!r} (fingerprint "
+                f"{info.fingerprint}), not of --policy.backbone_path={config.backbone_path!r}: rerun "
+                "lerobot-ahead-cache-tokens with this backbone"
+            )
+
+
+__all__ = ["OBS_VLA_TOKENS", "AheadInputError", "AheadPolicy"]

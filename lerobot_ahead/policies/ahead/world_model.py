@@ -1,0 +1,276 @@
+"""AHEAD's latent world model: saliency -> encoder -> flow-matching rollout with halting -> decoder.
+
+Paper: Section 4 (the whole predict-then-act step) and Appendix A "Training Protocol" (Eq.
+pretrain-loss). One action step (``predict``):
+
+1. ``v~_t = [v_t; V/s_v; A/s_a]`` (d + 4 per token; motion scaled, see configuration_ahead);
+2. saliency ``S`` (saliency.py), gathered into a padded ``(B, S_max)`` selection;
+3. ``z_t = g_enc(v~_t^(S))`` (encoder.py);
+4. ``n_samples`` parallel chains ``z_{t+k}^(j) ~ p(. | z_{t+k-1}^(j), V_k^(j), A)`` with
+   ``V_k = V_0 + A k dt`` and per-sample velocity noise (dynamics.py), uncertainty ``u_k`` and
+   halting (halting.py), realized ``K`` per sample;
+5. ``g_align(g_dec(z_bar_{t+K}))`` spliced into ``v_t`` (decoder.py).
+
+Training (``world_model_losses``), per sample with frames ``t..t+K_train`` (cached VLA tokens and
+precomputed motion features):
+
+- flow matching: for ``k = 1..K_train`` the network regresses the rectified-flow velocity towards
+  the target latent ``z*_{t+k} = g_enc(v~_{t+k}^(S))`` (same selected positions, no gradient into
+  the target), conditioned on ``z_t`` (k = 1, with gradient) or ``z*_{t+k-1}`` (teacher forcing)
+  and on ``V_k`` from the kinematic update;
+- reconstruction over the horizon (Eq. pretrain-loss): ``g_dec`` of the one-step flow estimate of
+  ``z_{t+k}`` against the true future tokens ``v_{t+k}^(S)``; plus ``g_dec(z*_{t+k})`` for one random
+  ``k`` per sample with gradient into the encoder (an auto-encoding term that keeps the latent
+  informative: without it nothing stops the encoder from collapsing the flow-matching targets);
+- saliency: binary cross-entropy of ``M~`` against "this token changes over the horizon" (our
+  choice, configuration_ahead.saliency_change_threshold).
+
+The sampled autoregressive rollout of Eq. pretrain-loss would back-propagate through
+``K_train x euler_steps`` network calls per sample; the one-step estimate gives the same loss
+target at one call per step, which is what makes CPU training feasible (our choice, documented).
+Frames past the episode end (``*_is_pad``) are masked out of every term.
+"""
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F  # noqa: N812
+from torch import Tensor, nn
+
+from lerobot_ahead.backbones.interface import InstructionEmbedding
+from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, TokenDecoder, splice
+from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, kinematic_velocity, velocity_noise
+from lerobot_ahead.policies.ahead.encoder import SelectedTokenEncoder
+from lerobot_ahead.policies.ahead.halting import sample_variance
+from lerobot_ahead.policies.ahead.saliency import (
+    LanguageMotionSaliency,
+    SaliencyOutput,
+    SelectedTokens,
+    gather_tokens,
+    select_tokens,
+)
+
+
+@dataclass
+class Prediction:
+    """One step's predicted grid and what people want to see about it (Section 4 diagnostics)."""
+
+    tokens: Tensor  # (B, N, d) spliced grid for the frozen decoder
+    horizon: Tensor  # (B,) realized K
+    uncertainty: Tensor  # (B, k_run) u_k for the steps run
+    selection: SelectedTokens
+    saliency: SaliencyOutput
+
+
+class AheadWorldModel(nn.Module):
+    """The trained parts of AHEAD (saliency, encoder, dynamics, decoder, alignment)."""
+
+    def __init__(self, config: AheadConfig, token_dim: int, instruction_dim: int, grid: tuple[int, int]) -> None:
+        super().__init__()
+        self.config, self.grid = config, grid
+        self.saliency = LanguageMotionSaliency(
+            token_dim,
+            instruction_dim,
+            grid,
+            config.saliency_dim,
+            config.saliency_heads,
+            config.alpha_motion,
+            config.saliency_threshold,
+            config.dilation,
+        )
+        self.encoder = SelectedTokenEncoder(
+            token_dim,
+            grid,
+            config.encoder_dim,
+            config.encoder_layers,
+            config.encoder_heads,
+            config.encoder_ff_dim,
+            config.latent_dim,
+            config.dropout,
+        )
+        self.dynamics = FlowMatchingDynamics(
+            config.latent_dim, grid, config.dynamics_hidden, config.dynamics_blocks, config.motion_condition_dim
+        )
+        self.decoder = TokenDecoder(config.latent_dim, token_dim, grid, config.decoder_hidden)
+        self.alignment = FeatureAlignment(token_dim, config.alignment_hidden)
+
+    def component_parameters(self) -> dict[str, int]:
+        """Trainable parameters per component (the paper's breakdown, Appendix A)."""
+        parts = {
+            "encoder": self.encoder,
+            "dynamics": self.dynamics,
+            "decoder": self.decoder,
+            "saliency": self.saliency,
+            "alignment": self.alignment,
+        }
+        return {name: sum(p.numel() for p in part.parameters()) for name, part in parts.items()}
+
+    # ----- shared pieces -----
+    def motion_features(self, velocity: Tensor, acceleration: Tensor) -> Tensor:
+        return torch.cat(
+            [velocity / self.config.velocity_scale_px_s, acceleration / self.config.acceleration_scale_px_s2], dim=-1
+        )
+
+    def enrich(self, tokens: Tensor, velocity: Tensor, acceleration: Tensor) -> Tensor:
+        """``[v; V; A]`` per token, ``(..., N, d + 4)`` (Section 4.1)."""
+        return torch.cat([tokens, self.motion_features(velocity, acceleration)], dim=-1)
+
+    def select(
+        self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, instruction: InstructionEmbedding
+    ) -> tuple[Tensor, SaliencyOutput, SelectedTokens]:
+        enriched = self.enrich(tokens, velocity, acceleration)
+        saliency = self.saliency(enriched, instruction, velocity.norm(dim=-1), self.config.tau_flow)
+        selection = select_tokens(saliency.scores.detach(), saliency.selected, self.config.max_selected_tokens)
+        return enriched, saliency, selection
+
+    def condition(self, velocity: Tensor, acceleration: Tensor, k: int, selection: SelectedTokens) -> Tensor:
+        """Pooled motion condition of step ``k`` from selected ``V_0, A (B, S, 2)``."""
+        v_k = kinematic_velocity(velocity, acceleration, k, self.config.dt)
+        return self.dynamics.motion(self.motion_features(v_k, acceleration), selection.index, selection.keep)
+
+    # ----- inference -----
+    def rollout_latents(
+        self,
+        z: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        selection: SelectedTokens,
+        k_max: int,
+        tau_u: float | None,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """``n_samples`` autoregressive chains from ``z (B, d_z)`` with selected ``V_0, A (B, S, 2)``.
+
+        Returns the sample-mean latents ``(B, k_run, d_z)``, the uncertainty ``u (B, k_run)`` and the
+        realized horizon ``K (B,)``; the loop stops once every sample has halted.
+        """
+        cfg = self.config
+        b, s = z.shape[0], cfg.n_samples
+        chains = z.repeat_interleave(s, 0)  # (B*S, d_z): the S chains of a sample are adjacent
+        v0, acc = velocity.repeat_interleave(s, 0), acceleration.repeat_interleave(s, 0)
+        index, keep = selection.index.repeat_interleave(s, 0), selection.keep.repeat_interleave(s, 0)
+        horizon = torch.full((b,), k_max, dtype=torch.long, device=z.device)
+        halted = torch.zeros(b, dtype=torch.bool, device=z.device)
+        means, uncertainty = [], []
+        for k in range(1, k_max + 1):
+            v_k = velocity_noise(kinematic_velocity(v0, acc, k, cfg.dt), cfg.velocity_noise, generator)
+            condition = self.dynamics.motion(self.motion_features(v_k, acc), index, keep)
+            chains = self.dynamics.sample(chains, condition, cfg.euler_steps, generator)
+            samples = chains.view(b, s, -1)
+            means.append(samples.mean(1))
+            uncertainty.append(sample_variance(samples))
+            exceeded = uncertainty[-1] > tau_u if tau_u is not None else torch.zeros_like(halted)
+            stop = ~halted & (exceeded | (k == k_max))
+            horizon = torch.where(stop, torch.full_like(horizon, k), horizon)
+            halted |= stop
+            if bool(halted.all()):
+                break
+        return torch.stack(means, 1), torch.stack(uncertainty, 1), horizon
+
+    @torch.no_grad()
+    def predict(
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        instruction: InstructionEmbedding,
+        generator: torch.Generator | None = None,
+        fixed_horizon: int | None = None,
+    ) -> Prediction:
+        """One predict step on ``tokens (B, N, d)``, ``velocity/acceleration (B, N, 2)`` (module docstring)."""
+        cfg = self.config
+        enriched, saliency, selection = self.select(tokens, velocity, acceleration, instruction)
+        index, keep = selection.index, selection.keep
+        z = self.encoder(gather_tokens(enriched, index), index, keep)  # (B, d_z)
+        k_max = fixed_horizon or cfg.k_max
+        means, uncertainty, horizon = self.rollout_latents(
+            z,
+            gather_tokens(velocity, index),
+            gather_tokens(acceleration, index),
+            selection,
+            k_max,
+            None if fixed_horizon else cfg.tau_u,
+            generator,
+        )
+        final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
+        current = gather_tokens(tokens, index)
+        predicted = self.alignment(self.decoder(final, current, index))
+        return Prediction(splice(tokens, predicted, index, keep), horizon, uncertainty, selection, saliency)
+
+    @torch.no_grad()
+    def decoded_rollout(
+        self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, instruction: InstructionEmbedding, horizon: int
+    ) -> tuple[Tensor, SelectedTokens]:
+        """Decoded (not yet aligned) selected tokens at every step 1..horizon, ``(B, horizon, S, d)``."""
+        enriched, _, selection = self.select(tokens, velocity, acceleration, instruction)
+        index, keep = selection.index, selection.keep
+        z = self.encoder(gather_tokens(enriched, index), index, keep)
+        means, _, _ = self.rollout_latents(
+            z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None
+        )
+        current = gather_tokens(tokens, index)
+        decoded = [self.decoder(means[:, k], current, index) for k in range(means.shape[1])]
+        return torch.stack(decoded, 1), selection
+
+    # ----- training -----
+    def world_model_losses(
+        self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, valid: Tensor, instruction: InstructionEmbedding
+    ) -> dict[str, Tensor]:
+        """``tokens (B, T, N, d)``, ``velocity/acceleration (B, T, N, 2)`` for frames t..t+K, ``valid (B, T)``."""
+        cfg = self.config
+        horizon = tokens.shape[1] - 1
+        _, saliency, selection = self.select(tokens[:, 0], velocity[:, 0], acceleration[:, 0], instruction)
+        index, keep = selection.index, selection.keep
+        enriched_all = self.enrich(tokens, velocity, acceleration)  # (B, T, N, d+4)
+        selected = gather_tokens(enriched_all, index)  # (B, T, S, d+4)
+        b, _, s_max, width = selected.shape
+        z0 = self.encoder(selected[:, 0], index, keep)
+        with torch.no_grad():
+            future = selected[:, 1:].reshape(b * horizon, s_max, width)
+            rep_index, rep_keep = index.repeat_interleave(horizon, 0), keep.repeat_interleave(horizon, 0)
+            targets = self.encoder(future, rep_index, rep_keep).view(b, horizon, -1)  # z*_{t+k}
+        true_tokens = gather_tokens(tokens, index)  # (B, T, S, d)
+        current = true_tokens[:, 0]
+        v0, acc = gather_tokens(velocity[:, 0], index), gather_tokens(acceleration[:, 0], index)
+        weight = keep.unsqueeze(-1).to(tokens.dtype)  # (B, S, 1)
+        denom = (weight.sum((1, 2)) * tokens.shape[-1]).clamp(min=1.0)
+
+        def token_error(predicted: Tensor, target: Tensor) -> Tensor:
+            return ((predicted - target).pow(2) * weight).sum((1, 2)) / denom  # (B,)
+
+        fm_terms, rec_terms = [], []
+        previous = z0
+        for k in range(1, horizon + 1):
+            condition = self.condition(velocity_noise(v0, cfg.velocity_noise), acc, k, selection)
+            fm, estimate = self.dynamics.loss(targets[:, k - 1], previous, condition)
+            fm_terms.append(fm)
+            rec_terms.append(token_error(self.decoder(estimate, current, index), true_tokens[:, k]))
+            previous = targets[:, k - 1]
+        future_valid = valid[:, 1:].to(tokens.dtype)  # (B, K)
+        count = future_valid.sum().clamp(min=1.0)
+        flow_matching = (torch.stack(fm_terms, 1) * future_valid).sum() / count
+        reconstruction = (torch.stack(rec_terms, 1) * future_valid).sum() / count
+
+        # auto-encoding of one random future frame per sample, with gradient into the encoder
+        pick = torch.randint(1, horizon + 1, (b,), device=tokens.device)
+        rows = torch.arange(b, device=tokens.device)
+        z_pick = self.encoder(selected[rows, pick], index, keep)
+        ae = token_error(self.decoder(z_pick, current, index), true_tokens[rows, pick])
+        ae_valid = valid[rows, pick].to(tokens.dtype)
+        autoencoding = (ae * ae_valid).sum() / ae_valid.sum().clamp(min=1.0)
+
+        change = (tokens[:, 1:] - tokens[:, :1]).norm(dim=-1) / tokens[:, :1].norm(dim=-1).clamp(min=1e-6)
+        change = change.masked_fill(~valid[:, 1:, None], 0.0).amax(1)  # (B, N)
+        target_salient = (change > cfg.saliency_change_threshold).to(tokens.dtype)
+        saliency_loss = F.binary_cross_entropy_with_logits(saliency.logits, target_salient)
+
+        total = flow_matching + reconstruction + autoencoding + cfg.saliency_loss_weight * saliency_loss
+        return {
+            "loss": total,
+            "flow_matching": flow_matching,
+            "reconstruction": reconstruction,
+            "autoencoding": autoencoding,
+            "saliency": saliency_loss,
+            "selected_tokens": selection.counts.float().mean(),
+        }

@@ -1,0 +1,301 @@
+"""The AHEAD policy's components and the policy around a tiny frozen minivla (paper Section 4, App. A)."""
+
+import math
+
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_ahead.backbones import BackboneError
+from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
+from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, splice
+from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, kinematic_velocity
+from lerobot_ahead.policies.ahead.halting import halting_horizon, sample_variance
+from lerobot_ahead.policies.ahead.modeling_ahead import AheadInputError, AheadPolicy
+from lerobot_ahead.policies.ahead.motion_buffer import MotionBufferError
+from lerobot_ahead.policies.ahead.saliency import dilate, select_tokens
+
+IMAGE = "observation.images.front"
+VELOCITY, ACCELERATION = "observation.motion.front.velocity", "observation.motion.front.acceleration"
+TASK = "pick up the red cup from the conveyor belt"
+TOKEN_DIM = 32
+
+
+# ----- components -----
+def test_flow_matching_time_convention_noise_at_zero_data_at_one():
+    """tau=0 is noise, tau=1 data; Euler integration of the exact field lands on the data point."""
+    torch.manual_seed(0)
+    dyn = FlowMatchingDynamics(latent_dim=8, grid=(14, 14), hidden=16, blocks=1, condition_dim=8)
+    target = torch.randn(3, 8)
+    # the exact conditional velocity of the straight path towards `target`: (x1 - x) / (1 - tau)
+    dyn.velocity = lambda x, tau, previous, condition: (target - x) / (1 - tau[:, None])  # type: ignore[method-assign]
+    sample = dyn.sample(torch.zeros(3, 8), torch.zeros(3, 8), steps=5)
+    assert torch.allclose(sample, target, atol=1e-5)
+    # the training target is x1 - x0 on x_tau = (1 - tau) x0 + tau x1: a network returning it has zero loss
+    torch.manual_seed(1)
+    noise = torch.randn(3, 8)
+    torch.manual_seed(1)
+    dyn.velocity = lambda x, tau, previous, condition: target - noise  # type: ignore[method-assign]
+    loss, estimate = dyn.loss(target, torch.zeros(3, 8), torch.zeros(3, 8))
+    assert torch.allclose(loss, torch.zeros(3), atol=1e-10)
+    assert torch.allclose(estimate, target, atol=1e-5)
+
+
+def test_kinematic_update_is_constant_acceleration():
+    v0, a = torch.tensor([[10.0, -5.0]]), torch.tensor([[30.0, 60.0]])
+    assert torch.allclose(kinematic_velocity(v0, a, 3, 1 / 30), torch.tensor([[13.0, 1.0]]))
+
+
+def test_halting_stops_at_first_exceedance_else_k_max():
+    u = torch.tensor([[0.1, 0.5, 0.9, 0.2], [0.1, 0.1, 0.1, 0.1]])
+    assert halting_horizon(u, 0.4, 10).tolist() == [2, 10]
+    assert halting_horizon(u, None, 4).tolist() == [4, 4]
+    same = torch.ones(2, 5, 8)
+    assert torch.equal(sample_variance(same), torch.zeros(2))
+    spread = torch.stack([torch.zeros(8), torch.full((8,), 2.0)])[None]  # two samples, distance 1 to the mean
+    assert math.isclose(sample_variance(spread).item(), 1.0)
+
+
+def test_variable_selection_is_batched_with_masks():
+    scores = torch.tensor([[0.9, 0.1, 0.5, 0.3], [0.1, 0.1, 0.1, 0.1], [0.3, 0.8, 0.7, 0.6]])
+    selected = scores > 0.2
+    sel = select_tokens(scores, selected, max_tokens=8)
+    assert sel.index.shape == (3, 4)  # width = the largest selection
+    assert sel.counts.tolist() == [3, 0, 4]
+    assert sel.index[0, :3].tolist() == [0, 2, 3]  # most salient first
+    assert sel.index[2].tolist() == [1, 2, 3, 0]
+    capped = select_tokens(scores, selected, max_tokens=2)
+    assert capped.counts.tolist() == [2, 0, 2] and capped.index[2].tolist() == [1, 2]
+
+
+def test_dilation_grows_one_token_on_the_grid():
+    mask = torch.zeros(1, 196)
+    mask[0, 5 * 14 + 5] = 1.0
+    grown = dilate(mask, (14, 14), 1).view(14, 14)
+    assert grown.sum() == 9 and grown[4:7, 4:7].eq(1).all()
+
+
+def test_splice_keeps_unselected_tokens():
+    current = torch.randn(2, 6, 4)
+    predicted = torch.randn(2, 2, 4)
+    index = torch.tensor([[1, 4], [0, 3]])
+    keep = torch.tensor([[True, True], [True, False]])
+    out = splice(current, predicted, index, keep)
+    assert torch.equal(out[0, 1], predicted[0, 0]) and torch.equal(out[0, 4], predicted[0, 1])
+    assert torch.equal(out[1, 0], predicted[1, 0]) and torch.equal(out[1, 3], current[1, 3])
+    untouched = [0, 2, 3, 5]
+    assert torch.equal(out[0, untouched], current[0, untouched])
+
+
+def test_untrained_alignment_is_identity():
+    tokens = torch.randn(2, 5, 16)
+    assert torch.equal(FeatureAlignment(16, 8)(tokens), tokens)
+
+
+# ----- the policy -----
+@pytest.fixture(scope="module")
+def backbone_path(tmp_path_factory) -> str:
+    from test_minivla import tiny_config
+
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    torch.manual_seed(0)
+    config = tiny_config()
+    stats = {
+        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
+        ACTION: {"mean": torch.zeros(5), "std": torch.ones(5)},
+    }
+    path = tmp_path_factory.mktemp("minivla")
+    for part in (MiniVLAPolicy(config), *make_minivla_pre_post_processors(config, stats)):
+        part.save_pretrained(path)
+    return str(path)
+
+
+def ahead_config(backbone_path: str, **overrides) -> AheadConfig:
+    features = {
+        OBS_VLA_TOKENS: PolicyFeature(type=FeatureType.STATE, shape=(196 * TOKEN_DIM,)),
+        VELOCITY: PolicyFeature(type=FeatureType.STATE, shape=(392,)),
+        ACCELERATION: PolicyFeature(type=FeatureType.STATE, shape=(392,)),
+        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+    }
+    small = {"encoder_layers": 1, "encoder_dim": 32, "encoder_heads": 2, "encoder_ff_dim": 64, "latent_dim": 16}
+    small |= {"dynamics_hidden": 32, "motion_condition_dim": 16, "decoder_hidden": 32, "alignment_hidden": 16}
+    small |= {"saliency_dim": 16, "saliency_heads": 2, "k_train": 3, "max_selected_tokens": 24, "tau_flow": 3.0}
+    return AheadConfig(
+        backbone_path=backbone_path,
+        device="cpu",
+        push_to_hub=False,
+        input_features=features,
+        output_features={ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(5,))},
+        **(small | overrides),
+    )
+
+
+def training_batch(b: int = 3, t: int = 4, seed: int = 0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    velocity = torch.zeros(b, t, 196, 2)
+    velocity[:, :, 80:90] = 30.0  # a moving object: above tau_flow
+    return {
+        OBS_VLA_TOKENS: torch.randn(b, t, 196 * TOKEN_DIM, generator=g),
+        VELOCITY: velocity.flatten(2),
+        ACCELERATION: torch.zeros(b, t, 392),
+        OBS_STATE: torch.randn(b, t, 12, generator=g),
+        f"{OBS_VLA_TOKENS}_is_pad": torch.tensor([[False] * t] * (b - 1) + [[False] * (t - 1) + [True]]),
+        "task": [TASK] * b,
+    }
+
+
+def observation(seed: int = 0, n: int = 2) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    return {IMAGE: torch.rand(n, 3, 224, 224, generator=g), OBS_STATE: torch.randn(n, 12, generator=g), "task": TASK}
+
+
+@pytest.fixture(scope="module")
+def policy(backbone_path) -> AheadPolicy:
+    torch.manual_seed(0)
+    return AheadPolicy(ahead_config(backbone_path))
+
+
+def test_frozen_backbone_is_outside_the_optimizer_and_checkpoint(policy):
+    assert all(not p.requires_grad for p in policy.backbone.parameters())
+    assert not any(k.startswith("backbone") for k in policy.state_dict())
+    trainable = {id(p) for p in policy.get_optim_params()}
+    assert trainable == {id(p) for n, p in policy.model.named_parameters() if not n.startswith("alignment")}
+    policy.train()
+    assert not any(module.training for module in policy.backbone.modules())
+    names = [name for name, _, _ in policy.parameter_table()]
+    assert names == ["encoder", "dynamics", "decoder", "saliency", "alignment"]
+
+
+def test_world_model_stage_trains_all_but_alignment(policy):
+    policy.set_stage("world_model")
+    policy.zero_grad()
+    loss, info = policy.forward(training_batch())
+    assert torch.isfinite(loss)
+    assert {"flow_matching", "reconstruction", "autoencoding", "saliency"} <= set(info)
+    loss.backward()
+    for name, param in policy.model.named_parameters():
+        if name.startswith("alignment"):
+            assert param.grad is None
+    assert policy.model.encoder.input.weight.grad.abs().sum() > 0
+    assert policy.model.dynamics.input.weight.grad.abs().sum() > 0
+    assert policy.model.saliency.query.weight.grad.abs().sum() > 0
+
+
+def test_alignment_stage_trains_only_alignment(policy):
+    policy.set_stage("alignment")
+    policy.zero_grad()
+    loss, _ = policy.forward(training_batch())
+    loss.backward()
+    grads = {n: p.grad for n, p in policy.model.named_parameters() if p.grad is not None}
+    assert grads and all(n.startswith("alignment") for n in grads)
+    assert policy.model.alignment.net[-1].weight.grad.abs().sum() > 0
+    policy.set_stage("world_model")
+
+
+def test_missing_motion_or_tokens_name_the_command(policy):
+    batch = training_batch()
+    del batch[VELOCITY]
+    with pytest.raises(AheadInputError, match="lerobot-ahead-enrich-motion"):
+        policy.forward(batch)
+    batch = training_batch()
+    del batch[OBS_VLA_TOKENS]
+    with pytest.raises(AheadInputError, match="lerobot-ahead-cache-tokens"):
+        policy.forward(batch)
+    batch = training_batch()
+    batch[VELOCITY][0, 0, 0] = float("nan")
+    with pytest.raises(AheadInputError, match="NaN"):
+        policy.forward(batch)
+
+
+def test_select_action_buffers_frames_and_reports_diagnostics(policy):
+    policy.reset()
+    obs = observation()
+    for step in range(3):
+        action = policy.select_action(obs)
+        assert action.shape == (2, 5) and torch.isfinite(action).all()
+        diag = policy.last_diagnostics
+        assert diag.horizon.shape == (2,) and (diag.horizon >= 1).all() and (diag.horizon <= 10).all()
+        assert diag.uncertainty.shape[0] == 2 and diag.saliency.shape == (2, 196)
+        assert policy._motion.frames_seen == step + 1
+        obs[IMAGE] = torch.roll(obs[IMAGE], 4, dims=-1)  # the scene moves 4 px per frame
+    with pytest.raises(MotionBufferError, match="frame size changed"):
+        policy.select_action({**obs, IMAGE: torch.rand(2, 3, 192, 192)})
+    policy.reset()
+    with pytest.raises(MotionBufferError, match="reset"):
+        policy.select_action(observation(n=2))
+        policy.select_action(observation(n=3))
+
+
+def test_realized_horizon_follows_the_halting_rule(backbone_path):
+    torch.manual_seed(0)
+    policy = AheadPolicy(ahead_config(backbone_path, tau_u=1e-12))
+    obs = observation()
+    policy.reset()
+    policy.select_action(obs)
+    diag = policy.last_diagnostics
+    assert torch.equal(diag.horizon, halting_horizon(diag.uncertainty, 1e-12, 10))
+    assert diag.horizon.tolist() == [1, 1]  # any spread at all exceeds a tiny tau_u
+
+
+def test_execution_modes_query_when_they_should(backbone_path, monkeypatch):
+    for mode, expected_queries in (("retarget", 10), ("chunked_replan", 2), ("open_loop", 1)):
+        policy = AheadPolicy(ahead_config(backbone_path, execution_mode=mode, n_action_steps=8))
+        calls = []
+        original = policy.predict_action_chunk
+        monkeypatch.setattr(policy, "predict_action_chunk", lambda b, _o=original, _c=calls: _c.append(1) or _o(b))
+        policy.reset()
+        for _ in range(10):
+            assert policy.select_action(observation()).shape == (2, 5)
+        assert len(calls) == expected_queries, mode
+        assert policy._motion.frames_seen == 10  # every frame reaches the motion buffer
+
+
+def test_non_finite_prediction_falls_back_to_the_vla_action(policy, monkeypatch):
+    policy.reset()
+    obs = observation(seed=3)
+    real_decode = policy.backbone.decode_actions
+    calls = []
+
+    def decode(tokens, instruction, state):
+        calls.append(1)
+        out = real_decode(tokens, instruction, state)
+        return out * float("nan") if len(calls) == 1 else out
+
+    monkeypatch.setattr(policy.backbone, "decode_actions", decode)
+    action = policy.predict_action_chunk(obs)
+    assert torch.isfinite(action).all() and policy.last_diagnostics.fallback
+    tokens = policy.backbone.encode_patches(policy.backbone.preprocess_images(obs[IMAGE]))
+    instruction = policy.backbone.encode_instruction([TASK] * 2)
+    assert torch.equal(action, real_decode(tokens, instruction, obs[OBS_STATE]))
+
+
+def test_save_and_reload_reproduce_actions(policy, tmp_path):
+    policy.save_pretrained(tmp_path)
+    reloaded = AheadPolicy.from_pretrained(str(tmp_path))
+    obs = observation(seed=5)
+    outs = []
+    for p in (policy, reloaded):
+        p.reset()
+        torch.manual_seed(7)
+        outs.append(p.predict_action_chunk(obs))
+    assert torch.equal(outs[0], outs[1])
+
+
+def test_bad_backbone_path_is_a_clear_error(tmp_path):
+    with pytest.raises(BackboneError, match="backbone_path"):
+        AheadPolicy(ahead_config(""))
+    with pytest.raises(BackboneError):
+        AheadPolicy(ahead_config(str(tmp_path / "missing")))
+
+
+def test_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="execution_mode"):
+        AheadConfig(execution_mode="sometimes")
+    with pytest.raises(ValueError, match="n_samples"):
+        AheadConfig(n_samples=1)
+    assert AheadConfig(execution_mode="open_loop").n_action_steps == 8
+    assert AheadConfig().observation_delta_indices == list(range(9))

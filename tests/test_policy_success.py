@@ -1,0 +1,79 @@
+"""benchmarks/policy_success.py: a tiny untrained ACT in dyn_conveyor, through LeRobot's eval_policy."""
+
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import policy_success as ps
+
+
+def test_chunks_are_contiguous_and_cover_every_episode():
+    assert ps.chunk_ranges(5, 2) == [(0, 2), (2, 5)]
+    assert ps.chunk_ranges(1, 4) == [(0, 1)]
+    ranges = ps.chunk_ranges(100, 3)
+    assert ranges[0][0] == 0 and ranges[-1][1] == 100
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
+
+
+def test_cell_record_resume_and_markdown(tmp_path, tiny_act_policy, capsys):
+    out = tmp_path / "policy_success.json"
+    argv = [
+        f"--policy.path={tiny_act_policy}",
+        "--label=tiny_act",
+        "--env=dyn_conveyor",
+        "--regime=constant",
+        "--speeds",
+        "10",
+        "--latency-ms=90",
+        "--episodes=2",
+        "--seed-base=100000",
+        "--episode-length=8",
+        "--n-action-steps=3",
+        "--workers=1",
+        "--videos=1",
+        f"--video-dir={tmp_path / 'videos'}",
+        f"--out={out}",
+    ]
+    assert ps.main(argv) == 0
+    (record,) = json.loads(out.read_text())["results"]
+    assert record["key"] == "tiny_act|train_seed=-|dyn_conveyor|constant|10cm/s|90ms|nas=3|len=8"
+    assert (record["label"], record["env"], record["regime"]) == ("tiny_act", "dyn_conveyor", "constant")
+    assert (record["speed_cm_s"], record["latency_ms"], record["n_action_steps"]) == (10.0, 90.0, 3)
+    assert record["policy_path"] == str(tiny_act_policy) and record["policy_type"] == "act"
+    assert record["episodes"] == 2 and record["seed_range"] == [100000, 100001]
+    assert record["successes"] == sum(record["successes_by_seed"]) and record["rate"] == record["successes"] / 2
+    assert record["stderr"] == pytest.approx((record["rate"] * (1 - record["rate"]) / 2) ** 0.5)
+    assert all(1 <= n <= 8 for n in record["episode_lengths"])
+    assert record["mean_episode_length"] == pytest.approx(sum(record["episode_lengths"]) / 2)
+    assert record["steps"] == sum(record["episode_lengths"]) and record["seconds_per_step"] > 0
+    assert record["seconds"] > 0
+    (video,) = record["videos"]
+    assert Path(video).is_file() and "seed_100000" in video
+
+    capsys.readouterr()
+    finished = record["finished_at"]
+    assert ps.main(argv) == 0  # resumable: the cell is in the JSON, nothing runs
+    assert "0 to run" in capsys.readouterr().out
+    assert json.loads(out.read_text())["results"][0]["finished_at"] == finished
+
+    assert ps.main(["--markdown", str(out)]) == 0
+    table = capsys.readouterr().out
+    assert "| method | env | regime |" in table
+    assert f"| tiny_act | dyn_conveyor | constant | 10 | 90 | 3 | 2 | {record['pc_success']:.1f} ± " in table
+
+
+def test_bad_inputs_fail_clearly_and_leave_the_json_alone(tmp_path, tiny_act_policy, capsys):
+    out = tmp_path / "results.json"
+    out.write_text('{"results": []}')
+    base = ["--label=x", "--episodes=1", "--workers=1", f"--out={out}"]
+    assert ps.main([f"--policy.path={tmp_path / 'missing'}", *base]) == 2
+    assert "no such directory" in capsys.readouterr().err
+    assert ps.main([f"--policy.path={tiny_act_policy}", "--env", "dyn_nowhere", *base]) == 2
+    assert "valid envs: dyn_beam, dyn_conveyor, dyn_pole_push, dyn_rolling_ball" in capsys.readouterr().err
+    assert ps.main([f"--policy.path={tiny_act_policy}", "--speeds", "99", *base]) == 2
+    assert "outside dyn_conveyor's physical range [0, 40.0]" in capsys.readouterr().err
+    assert out.read_text() == '{"results": []}'
