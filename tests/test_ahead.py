@@ -30,14 +30,14 @@ def test_flow_matching_time_convention_noise_at_zero_data_at_one():
     dyn = FlowMatchingDynamics(latent_dim=8, grid=(14, 14), hidden=16, blocks=1, condition_dim=8)
     target = torch.randn(3, 8)
     # the exact conditional velocity of the straight path towards `target`: (x1 - x) / (1 - tau)
-    dyn.velocity = lambda x, tau, previous, condition: (target - x) / (1 - tau[:, None])  # type: ignore[method-assign]
+    dyn.velocity = lambda x, tau, previous, condition, **_: (target - x) / (1 - tau[:, None])  # type: ignore[method-assign]
     sample = dyn.sample(torch.zeros(3, 8), torch.zeros(3, 8), steps=5)
     assert torch.allclose(sample, target, atol=1e-5)
     # the training target is x1 - x0 on x_tau = (1 - tau) x0 + tau x1: a network returning it has zero loss
     torch.manual_seed(1)
     noise = torch.randn(3, 8)
     torch.manual_seed(1)
-    dyn.velocity = lambda x, tau, previous, condition: target - noise  # type: ignore[method-assign]
+    dyn.velocity = lambda x, tau, previous, condition, **_: target - noise  # type: ignore[method-assign]
     loss, estimate = dyn.loss(target, torch.zeros(3, 8), torch.zeros(3, 8))
     assert torch.allclose(loss, torch.zeros(3), atol=1e-10)
     assert torch.allclose(estimate, target, atol=1e-5)
@@ -181,7 +181,7 @@ def test_world_model_stage_trains_all_but_alignment(policy):
         if name.startswith("alignment"):
             assert param.grad is None
     assert policy.model.encoder.input.weight.grad.abs().sum() > 0
-    assert policy.model.dynamics.input.weight.grad.abs().sum() > 0
+    assert policy.model.dynamics.input_x.weight.grad.abs().sum() > 0
     assert policy.model.saliency.query.weight.grad.abs().sum() > 0
 
 

@@ -16,10 +16,10 @@ policy:
   n_encoder_layers: 4
   n_decoder_layers: 2
   scheduler_warmup_steps: 200
-  scheduler_decay_steps: 3000
+  scheduler_decay_steps: 2000
 output_dir: outputs/train/minivla_static
 job_name: minivla_static
-steps: 3000
+steps: 2000
 batch_size: 32
 num_workers: 2
 seed: 1000

@@ -95,14 +95,31 @@ class FlowMatchingDynamics(nn.Module):
         self.latent_dim = latent_dim
         self.motion = MotionCondition(grid, condition_dim)
         self.time = TimeEmbedding(condition_dim)
-        self.input = nn.Linear(2 * latent_dim + 2 * condition_dim, hidden)
+        # the input layer, split by what changes when: x every Euler step, tau per Euler index (the same
+        # grid at every rollout step), the previous latent and motion condition once per rollout step
+        self.input_x = nn.Linear(latent_dim, hidden)
+        self.input_context = nn.Linear(latent_dim + condition_dim, hidden, bias=False)
+        self.input_time = nn.Linear(condition_dim, hidden, bias=False)
         self.blocks = nn.Sequential(*(ResidualBlock(hidden) for _ in range(blocks)))
         self.output = nn.Sequential(nn.LayerNorm(hidden), nn.Linear(hidden, latent_dim))
 
-    def velocity(self, x: Tensor, tau: Tensor, previous: Tensor, condition: Tensor) -> Tensor:
-        """``x (B, d_z)`` at flow time ``tau (B,)``, previous latent and pooled motion condition."""
-        h = self.input(torch.cat([x, previous, condition, self.time(tau)], dim=-1))
-        return self.output(self.blocks(h))
+    def context(self, previous: Tensor, condition: Tensor) -> Tensor:
+        """The part of the first layer that depends on the previous latent and the motion condition."""
+        return self.input_context(torch.cat([previous, condition], dim=-1))
+
+    def velocity(
+        self,
+        x: Tensor,
+        tau: Tensor,
+        previous: Tensor,
+        condition: Tensor,
+        context: Tensor | None = None,
+        time: Tensor | None = None,
+    ) -> Tensor:
+        """``u_theta`` at ``x (B, d_z)`` and flow time ``tau (B,)``; ``context``/``time`` may be precomputed."""
+        context = self.context(previous, condition) if context is None else context
+        time = self.input_time(self.time(tau)) if time is None else time
+        return self.output(self.blocks(self.input_x(x) + context + time))
 
     def sample(
         self, previous: Tensor, condition: Tensor, steps: int, generator: torch.Generator | None = None
@@ -110,9 +127,12 @@ class FlowMatchingDynamics(nn.Module):
         """Integrate from noise at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps."""
         x = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
         h = 1.0 / steps
+        taus = torch.arange(steps, device=x.device, dtype=x.dtype) * h
+        times = self.input_time(self.time(taus))  # (steps, hidden), shared by the whole batch
+        context = self.context(previous, condition)
         for step in range(steps):
-            tau = torch.full((x.shape[0],), step * h, device=x.device, dtype=x.dtype)
-            x = x + h * self.velocity(x, tau, previous, condition)
+            tau = taus[step].expand(x.shape[0])
+            x = x + h * self.velocity(x, tau, previous, condition, context=context, time=times[step])
         return x
 
     def loss(self, target: Tensor, previous: Tensor, condition: Tensor) -> tuple[Tensor, Tensor]:

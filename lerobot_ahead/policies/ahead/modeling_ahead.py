@@ -66,6 +66,8 @@ class StepDiagnostics:
     uncertainty: Tensor  # (B, k_run) u_k
     selected: Tensor  # (B,) |S|
     saliency: Tensor  # (B, N) M
+    selected_index: Tensor  # (B, S_max) grid indices of the predicted tokens
+    selected_keep: Tensor  # (B, S_max) which of them are real (not padding)
     fallback: bool  # the VLA's own action was used because the prediction was not finite
 
 
@@ -227,7 +229,13 @@ class AheadPolicy(PreTrainedPolicy):
                 raise FloatingPointError("the frozen VLA decoded a non-finite action from the current observation")
         selection, saliency = prediction.selection, prediction.saliency
         self.last_diagnostics = StepDiagnostics(
-            prediction.horizon, prediction.uncertainty, selection.counts, saliency.scores, fallback
+            prediction.horizon,
+            prediction.uncertainty,
+            selection.counts,
+            saliency.scores,
+            selection.index,
+            selection.keep,
+            fallback,
         )
         return actions
 

@@ -103,7 +103,7 @@ def select_tokens(scores: Tensor, selected: Tensor, max_tokens: int) -> Selected
     tokens, which is the VLA's own action).
     """
     width = int(min(max(int(selected.sum(dim=1).max().item()), 1), max_tokens))
-    ranked = torch.where(selected, scores, torch.full_like(scores, -1.0))
+    ranked = torch.where(selected, scores, torch.full_like(scores, -1.0))  # scores are >= 0
     top, index = ranked.topk(width, dim=1)  # (B, width)
     return SelectedTokens(index=index, keep=top >= 0)
 

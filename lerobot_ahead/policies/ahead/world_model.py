@@ -120,8 +120,14 @@ class AheadWorldModel(nn.Module):
         self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, instruction: InstructionEmbedding
     ) -> tuple[Tensor, SaliencyOutput, SelectedTokens]:
         enriched = self.enrich(tokens, velocity, acceleration)
-        saliency = self.saliency(enriched, instruction, velocity.norm(dim=-1), self.config.tau_flow)
-        selection = select_tokens(saliency.scores.detach(), saliency.selected, self.config.max_selected_tokens)
+        speed = velocity.norm(dim=-1)
+        saliency = self.saliency(enriched, instruction, speed, self.config.tau_flow)
+        # Under the |S| cap, moving tokens (above tau_flow) rank before language-only ones, so the cap
+        # never crowds an independently moving object out of the prediction (Eq. motion-saliency's intent).
+        rank = saliency.scores.detach()
+        if self.config.tau_flow is not None:
+            rank = rank + (speed > self.config.tau_flow).to(rank.dtype)
+        selection = select_tokens(rank, saliency.selected, self.config.max_selected_tokens)
         return enriched, saliency, selection
 
     def condition(self, velocity: Tensor, acceleration: Tensor, k: int, selection: SelectedTokens) -> Tensor:
@@ -183,14 +189,14 @@ class AheadWorldModel(nn.Module):
         enriched, saliency, selection = self.select(tokens, velocity, acceleration, instruction)
         index, keep = selection.index, selection.keep
         z = self.encoder(gather_tokens(enriched, index), index, keep)  # (B, d_z)
-        k_max = fixed_horizon or cfg.k_max
+        k_max = cfg.k_max if fixed_horizon is None else fixed_horizon
         means, uncertainty, horizon = self.rollout_latents(
             z,
             gather_tokens(velocity, index),
             gather_tokens(acceleration, index),
             selection,
             k_max,
-            None if fixed_horizon else cfg.tau_u,
+            None if fixed_horizon is not None else cfg.tau_u,
             generator,
         )
         final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
