@@ -23,6 +23,7 @@ is not finite either.
 import logging
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
@@ -239,6 +240,14 @@ class AheadPolicy(PreTrainedPolicy):
         )
         return actions
 
+    def generate_model_card(self, dataset_repo_id: str, model_type: str, license, tags, cfg=None, dataset_meta=None):
+        """LeRobot's card plus the backbone reference, training data, calibration and measured results."""
+        card = super().generate_model_card(
+            dataset_repo_id, model_type, license, tags, cfg=cfg, dataset_meta=dataset_meta
+        )
+        card.text = card.text + "\n\n" + ahead_card_section(self.config, dataset_repo_id)
+        return card
+
     @torch.no_grad()
     def select_action(self, batch: dict, **kwargs) -> Tensor:
         """Retarget: every step; chunked replan: at the end of each chunk; open-loop: once per episode.
@@ -261,6 +270,31 @@ class AheadPolicy(PreTrainedPolicy):
         action = self._action_queue.popleft()
         self._last_action = action
         return action
+
+
+MEASURED_RESULTS_FILE = "measured_results.md"
+
+
+def ahead_card_section(config: AheadConfig, dataset_repo_id: str) -> str:
+    """The AHEAD part of the model card: frozen backbone, data, calibration, measured results."""
+    lines = [
+        "## AHEAD (lerobot_ahead)",
+        "",
+        "A motion-aware latent world model around a frozen VLA (AHEAD, paper Section 4): the VLA is loaded by",
+        "reference and never part of these weights.",
+        "",
+        f"- Frozen backbone: adapter `{config.backbone_adapter}`, `{config.backbone_path}`"
+        + (f" @ `{config.backbone_revision}`" if config.backbone_revision else ""),
+        f"- Training data: `{dataset_repo_id}` (stage `{config.stage}`)",
+        f"- Calibration: tau_flow = {config.tau_flow} px/s, tau_u = {config.tau_u}",
+        f"- Rollout: S = {config.n_samples} samples, {config.euler_steps} Euler steps, K_max = {config.k_max}",
+        "",
+    ]
+    if config.pretrained_path:
+        results = Path(str(config.pretrained_path)) / MEASURED_RESULTS_FILE
+        if results.exists():
+            lines += ["### Measured results", "", results.read_text().strip(), ""]
+    return "\n".join(lines)
 
 
 def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVLABackbone) -> None:
