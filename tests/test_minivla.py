@@ -142,3 +142,17 @@ def test_config_errors_name_the_field():
         tiny_config(n_action_steps=9)
     with pytest.raises(ValueError, match="patch_size"):
         tiny_config(image_size=200)
+
+
+def test_state_dims_limit_what_the_decoder_reads():
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(state_dims=[2, 3, 4])).eval()
+    b = batch(seed=4)
+    base = policy.predict_action_chunk(b)
+    moved = {**b, OBS_STATE: b[OBS_STATE].clone()}
+    moved[OBS_STATE][:, :2] += 1.0  # TCP x, y: not read
+    assert torch.equal(policy.predict_action_chunk(moved), base)
+    moved[OBS_STATE][:, 2] += 1.0  # TCP z: read
+    assert not torch.allclose(policy.predict_action_chunk(moved), base)
+    with pytest.raises(ValueError, match="state_dims"):
+        tiny_config(state_dims=[-1])

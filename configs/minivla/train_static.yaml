@@ -13,18 +13,19 @@ policy:
   chunk_size: 8
   n_action_steps: 1
   dim_model: 128
+  state_dims: [2, 3, 4]  # TCP z, yaw, gripper opening: x, y (and the joints) would let it copy the arm's motion
   n_encoder_layers: 4
   n_decoder_layers: 2
-  scheduler_warmup_steps: 200
-  scheduler_decay_steps: 2000
+  scheduler_warmup_steps: 100
+  scheduler_decay_steps: 1600
 output_dir: outputs/train/minivla_static
 job_name: minivla_static
-steps: 2000
+steps: 1600
 batch_size: 32
 num_workers: 2
 seed: 1000
 log_freq: 50
-save_freq: 1000
+save_freq: 400
 
 wandb:
   enable: false

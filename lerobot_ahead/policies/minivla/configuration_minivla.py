@@ -46,6 +46,12 @@ class MiniVLAConfig(PreTrainedConfig):
     image_size: int = 224
     patch_size: int = 16
     dim_model: int = 128
+    position_embedding: str = "sincos"  # "sincos": learned + fixed 2-D sine-cosine; "learned": learned only
+    # Which observation.state dims the decoder reads (None: all). The static-scene config keeps z, yaw and the
+    # gripper opening and drops the TCP x, y and the joints: with them the decoder learns to continue the arm's
+    # current motion from proprioception (the copycat shortcut: measured, 1000 steps with the full state still
+    # ignored where the cup was), and where the object is must come from the patch tokens (issue "frozen VLA").
+    state_dims: list[int] | None = None
     n_heads: int = 4
     dim_feedforward: int = 384
     n_encoder_layers: int = 4
@@ -74,6 +80,10 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.n_action_steps={self.n_action_steps} must be in [1, chunk_size={self.chunk_size}]"
             )
+        if self.position_embedding not in ("sincos", "learned"):
+            raise ValueError(f"--policy.position_embedding={self.position_embedding!r}: use 'sincos' or 'learned'")
+        if self.state_dims is not None and (not self.state_dims or min(self.state_dims) < 0):
+            raise ValueError(f"--policy.state_dims={self.state_dims} must list non-negative observation.state indices")
         if self.n_obs_steps != 1:
             raise ValueError(f"--policy.n_obs_steps={self.n_obs_steps}: minivla reads one frame (use 1)")
 

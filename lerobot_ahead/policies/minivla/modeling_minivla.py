@@ -30,6 +30,18 @@ def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
     )
 
 
+def sincos_grid(side: int, dim: int) -> Tensor:
+    """Fixed 2-D sine-cosine position embedding ``(side, side, dim)``: half the channels the row, half the column."""
+    quarter = dim // 4
+    freqs = 1.0 / (100.0 ** (torch.arange(quarter, dtype=torch.float32) / max(quarter, 1)))
+    pos = torch.arange(side, dtype=torch.float32)[:, None] * freqs[None]  # (side, quarter)
+    axis = torch.cat([pos.sin(), pos.cos()], dim=-1)  # (side, dim/2)
+    rows = axis[:, None, :].expand(side, side, -1)
+    cols = axis[None, :, :].expand(side, side, -1)
+    grid = torch.cat([rows, cols], dim=-1)
+    return torch.nn.functional.pad(grid, (0, dim - grid.shape[-1]))
+
+
 class MiniVLA(nn.Module):
     """ViT-style patch encoder + parallel action decoder over [instruction, patches, state]."""
 
@@ -40,10 +52,18 @@ class MiniVLA(nn.Module):
         self.patch_embed = nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
         self.row_embed = nn.Parameter(torch.randn(side, 1, d) * 0.02)  # learnable 2-D position embedding
         self.col_embed = nn.Parameter(torch.randn(1, side, d) * 0.02)
+        # plus a fixed 2-D sine-cosine embedding (config.position_embedding="sincos"): where a patch is becomes
+        # a smooth function of its token from the first step, so the decoder learns "object at this patch ->
+        # reach there" across positions instead of separately for each of the 196 (measured: with learned
+        # embeddings alone, 1000 steps on the static data still reached for the mean position).
+        fixed = sincos_grid(side, d) if config.position_embedding == "sincos" else torch.zeros(side, side, d)
+        self.register_buffer("fixed_position", fixed, persistent=False)
         self.encoder = _blocks(config, config.n_encoder_layers, cross=False)
         self.encoder_norm = nn.LayerNorm(d)
         self.instruction_proj = nn.Linear(MINILM_DIM, d)
-        self.state_proj = nn.Linear(state_dim, d)
+        state_dims = config.state_dims if config.state_dims is not None else list(range(state_dim))
+        self.register_buffer("state_index", torch.tensor(state_dims, dtype=torch.long), persistent=False)
+        self.state_proj = nn.Linear(len(state_dims), d)
         self.source_embed = nn.Embedding(3, d)  # 0 instruction, 1 patch, 2 state
         self.action_queries = nn.Parameter(torch.randn(1, config.chunk_size, d) * 0.02)
         self.decoder = _blocks(config, config.n_decoder_layers, cross=True)
@@ -57,7 +77,7 @@ class MiniVLA(nn.Module):
     def encode_patches(self, pixels: Tensor) -> Tensor:
         """(B, 3, 224, 224) preprocessed -> patch tokens (B, 196, d), row-major."""
         x = self.patch_embed(pixels)  # (B, d, 14, 14)
-        x = x.permute(0, 2, 3, 1) + self.row_embed + self.col_embed  # (B, 14, 14, d)
+        x = x.permute(0, 2, 3, 1) + self.row_embed + self.col_embed + self.fixed_position  # (B, 14, 14, d)
         x = x.flatten(1, 2)  # (B, N, d)
         for block in self.encoder:
             x = block(x)
@@ -69,7 +89,7 @@ class MiniVLA(nn.Module):
         device = patch_tokens.device
         words = self.instruction_proj(instruction.tokens.to(device)) + self.source_embed.weight[0]
         patches = patch_tokens + self.source_embed.weight[1]
-        proprio = (self.state_proj(state) + self.source_embed.weight[2]).unsqueeze(1)
+        proprio = (self.state_proj(state.index_select(-1, self.state_index)) + self.source_embed.weight[2]).unsqueeze(1)
         memory = torch.cat([words, patches, proprio], dim=1)  # (B, L + N + 1, d)
         keep = torch.cat(
             [instruction.mask.to(device), torch.ones(batch, patches.shape[1] + 1, dtype=torch.bool, device=device)],
