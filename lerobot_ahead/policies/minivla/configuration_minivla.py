@@ -52,6 +52,7 @@ class MiniVLAConfig(PreTrainedConfig):
     # current motion from proprioception (the copycat shortcut: measured, 1000 steps with the full state still
     # ignored where the cup was), and where the object is must come from the patch tokens (issue "frozen VLA").
     state_dims: list[int] | None = None
+    n_keypoints: int = 8  # spatial-softmax keypoints read from the patch tokens by the decoder (0: none)
     n_heads: int = 4
     dim_feedforward: int = 384
     n_encoder_layers: int = 4

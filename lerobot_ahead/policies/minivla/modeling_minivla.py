@@ -69,6 +69,23 @@ class MiniVLA(nn.Module):
         self.decoder = _blocks(config, config.n_decoder_layers, cross=True)
         self.decoder_norm = nn.LayerNorm(d)
         self.action_head = nn.Linear(d, action_dim)
+        # Spatial-softmax keypoints over the patch tokens (Levine et al. 2016, "Deep Spatial Autoencoders"): each
+        # keypoint is a softmax over the N tokens of a learned score, and its value the expected (row, col) grid
+        # coordinate. The decoder reads them as extra memory tokens and through a linear skip to the action, so
+        # "where is the object" is a near-linear read-out of the tokens from the first steps (measured: without
+        # it 400-1000 steps learned no correlation between the cup's and the reach position). Computed from the
+        # patch tokens only, so predicted future tokens move the keypoints, and the arm with them.
+        self.n_keypoints = config.n_keypoints
+        if self.n_keypoints:
+            rows, cols = torch.meshgrid(torch.arange(side), torch.arange(side), indexing="ij")
+            coords = torch.stack([rows, cols], dim=-1).flatten(0, 1).float() / (side - 1) * 2 - 1  # (N, 2) in [-1, 1]
+            self.register_buffer("grid_coords", coords, persistent=False)
+            self.keypoint_norm = nn.LayerNorm(d)
+            self.keypoint_score = nn.Linear(d, self.n_keypoints)
+            self.keypoint_proj = nn.Linear(2, d)
+            self.keypoint_embed = nn.Parameter(torch.randn(1, self.n_keypoints, d) * 0.02)
+            self.keypoint_skip = nn.Linear(2 * self.n_keypoints, config.chunk_size * action_dim)
+        self.chunk_size, self.action_dim = config.chunk_size, action_dim
 
     def preprocess_images(self, images: Tensor) -> Tensor:
         check_images(images, self.grid, "minivla")
@@ -90,15 +107,25 @@ class MiniVLA(nn.Module):
         words = self.instruction_proj(instruction.tokens.to(device)) + self.source_embed.weight[0]
         patches = patch_tokens + self.source_embed.weight[1]
         proprio = (self.state_proj(state.index_select(-1, self.state_index)) + self.source_embed.weight[2]).unsqueeze(1)
-        memory = torch.cat([words, patches, proprio], dim=1)  # (B, L + N + 1, d)
+        parts = [words, patches, proprio]
+        keypoints = None
+        if self.n_keypoints:
+            weights = self.keypoint_score(self.keypoint_norm(patch_tokens)).softmax(dim=1)  # (B, N, K)
+            keypoints = torch.einsum("bnk,nc->bkc", weights, self.grid_coords)  # (B, K, 2) expected (row, col)
+            parts.insert(2, self.keypoint_proj(keypoints) + self.keypoint_embed)
+        memory = torch.cat(parts, dim=1)  # (B, L + N (+ K) + 1, d)
+        extra = memory.shape[1] - words.shape[1]
         keep = torch.cat(
-            [instruction.mask.to(device), torch.ones(batch, patches.shape[1] + 1, dtype=torch.bool, device=device)],
+            [instruction.mask.to(device), torch.ones(batch, extra, dtype=torch.bool, device=device)],
             dim=1,
         )
         out = self.action_queries.expand(batch, -1, -1)
         for block in self.decoder:
             out = block(out, memory, keep)
-        return self.action_head(self.decoder_norm(out))  # (B, K, A)
+        actions = self.action_head(self.decoder_norm(out))  # (B, K, A)
+        if keypoints is not None:
+            actions = actions + self.keypoint_skip(keypoints.flatten(1)).view(batch, self.chunk_size, self.action_dim)
+        return actions
 
 
 class MiniVLAPolicy(PreTrainedPolicy):
