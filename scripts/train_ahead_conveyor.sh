@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# The shipped AHEAD checkpoint for dyn_conveyor, end to end (docs/ahead.md):
+#   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [ALIGN_STEPS=150]
+# Needs data/dyn_conveyor_ahead_tokens (bash scripts/make_ahead_conveyor_data.sh record && ... encode) and the
+# frozen VLA at checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+wm_steps=${1:-800}
+align_steps=${2:-150}
+rm -rf outputs/train/ahead_conveyor_wm outputs/train/ahead_conveyor_align
+.venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml --steps="$wm_steps" \
+  --policy.scheduler_decay_steps="$wm_steps" --save_freq="$wm_steps"
+.venv/bin/lerobot-train --config_path=configs/ahead/alignment_conveyor.yaml --steps="$align_steps" \
+  --save_freq="$align_steps" --policy.path=outputs/train/ahead_conveyor_wm/checkpoints/last/pretrained_model \
+  --policy.stage=alignment --policy.scheduler_warmup_steps=20 --policy.scheduler_decay_steps="$align_steps"
+final=outputs/train/ahead_conveyor_align/checkpoints/last/pretrained_model
+.venv/bin/lerobot-ahead-calibrate --config_path=configs/ahead/calibrate_tau_u.yaml --policy_path="$final"
+rm -rf checkpoints/ahead_conveyor
+cp -r "$final" checkpoints/ahead_conveyor
+echo "AHEAD checkpoint: checkpoints/ahead_conveyor"
