@@ -4,7 +4,9 @@
 # tau_flow: lerobot-ahead-calibrate --config_path=configs/ahead/calibrate_tau_flow.yaml (3.07 px/s measured)
 # Run:  lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml
 # Held out for evaluation of prediction quality (benchmarks/ahead_prediction.py): episodes [9, 19, 29, 39, 49, 59, 69, 79, 89, 99, 109, 119]
-# Paper schedule (3e-4 peak, cosine, 2K warmup, wd 1e-2, clip 1.0) scaled to a CPU run: warmup 100.
+# Paper schedule (3e-4 peak, cosine, 2K warmup, wd 1e-2, clip 1.0) scaled to a ~25-minute run on the 2-core CPU:
+# warmup 50, 800 steps of batch 8, and a smaller encoder (2 layers, FFN 512; the paper's is 4 layers) with
+# |S| capped at 48 (the paper reports 30-60). Paper-sized: drop the encoder_*/max_selected_tokens overrides.
 dataset:
   repo_id: local/dyn_conveyor_ahead_tokens
   root: data/dyn_conveyor_ahead_tokens
@@ -16,15 +18,18 @@ policy:
   tau_flow: 3.07
   device: cpu
   push_to_hub: false
-  scheduler_warmup_steps: 100
-  scheduler_decay_steps: 1500
+  encoder_layers: 2
+  encoder_ff_dim: 512
+  max_selected_tokens: 48
+  scheduler_warmup_steps: 50
+  scheduler_decay_steps: 800
 output_dir: outputs/train/ahead_conveyor_wm
 job_name: ahead_conveyor_wm
-steps: 1500
-batch_size: 16
+steps: 800
+batch_size: 8
 num_workers: 1
 seed: 2000
 log_freq: 25
-save_freq: 500
+save_freq: 400
 wandb:
   enable: false
