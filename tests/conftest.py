@@ -45,3 +45,24 @@ def tiny_act_policy(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("tiny_act") / "policy"
     save_tiny_act_policy(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def backbone_path(tmp_path_factory) -> str:
+    """A tiny random-weight minivla checkpoint with its processors: the frozen backbone of AHEAD tests."""
+    import torch
+    from test_minivla import tiny_config
+
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    torch.manual_seed(0)
+    config = tiny_config()
+    stats = {
+        "observation.state": {"mean": torch.zeros(12), "std": torch.ones(12)},
+        "action": {"mean": torch.zeros(5), "std": torch.ones(5)},
+    }
+    path = tmp_path_factory.mktemp("minivla")
+    for part in (MiniVLAPolicy(config), *make_minivla_pre_post_processors(config, stats)):
+        part.save_pretrained(path)
+    return str(path)

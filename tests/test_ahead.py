@@ -95,25 +95,6 @@ def test_untrained_alignment_is_identity():
 
 
 # ----- the policy -----
-@pytest.fixture(scope="module")
-def backbone_path(tmp_path_factory) -> str:
-    from test_minivla import tiny_config
-
-    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
-    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
-
-    torch.manual_seed(0)
-    config = tiny_config()
-    stats = {
-        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
-        ACTION: {"mean": torch.zeros(5), "std": torch.ones(5)},
-    }
-    path = tmp_path_factory.mktemp("minivla")
-    for part in (MiniVLAPolicy(config), *make_minivla_pre_post_processors(config, stats)):
-        part.save_pretrained(path)
-    return str(path)
-
-
 def ahead_config(backbone_path: str, **overrides) -> AheadConfig:
     features = {
         OBS_VLA_TOKENS: PolicyFeature(type=FeatureType.STATE, shape=(196 * TOKEN_DIM,)),

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import torch
-from test_ahead import ahead_config, backbone_path, policy  # noqa: F401  (fixtures)
+from test_ahead import ahead_config, policy  # noqa: F401  (fixture)
 
 from lerobot_ahead.policies.ahead.modeling_ahead import MEASURED_RESULTS_FILE, AheadPolicy
 from lerobot_ahead.policies.ahead.processor_ahead import make_ahead_pre_post_processors
@@ -26,7 +26,7 @@ def put_in_hub_cache(folder: Path, repo_id: str, hf_home: Path) -> None:
     (repo / "refs" / "main").write_text(commit)
 
 
-def test_policy_path_resolves_checkpoint_and_backbone_offline(backbone_path, tmp_path):  # noqa: F811
+def test_policy_path_resolves_checkpoint_and_backbone_offline(backbone_path, tmp_path):
     hf_home = tmp_path / "hf"
     put_in_hub_cache(Path(backbone_path), BACKBONE_ID, hf_home)
     torch.manual_seed(0)

@@ -5,8 +5,6 @@ import json
 import math
 from pathlib import Path
 
-from test_ahead import backbone_path  # noqa: F401  (the tiny minivla checkpoint fixture)
-
 BENCHMARK = Path(__file__).resolve().parents[1] / "benchmarks" / "ahead_latency.py"
 SMALL = {
     "encoder_layers": 1,
@@ -34,7 +32,7 @@ def load_benchmark():
     return module
 
 
-def test_quick_run_reports_every_component(backbone_path, tmp_path):  # noqa: F811
+def test_quick_run_reports_every_component(backbone_path, tmp_path):
     bench = load_benchmark()
     out = tmp_path / "ahead_latency.json"
     overrides = [arg for key, value in SMALL.items() for arg in ("--config-override", f"{key}={value}")]

@@ -30,25 +30,6 @@ SPEED_PX_S = 16.0 * FPS  # one patch per frame
 
 
 @pytest.fixture(scope="module")
-def backbone_path(tmp_path_factory) -> str:
-    from test_minivla import tiny_config
-
-    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
-    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
-
-    torch.manual_seed(0)
-    config = tiny_config()
-    stats = {
-        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
-        ACTION: {"mean": torch.zeros(5), "std": torch.ones(5)},
-    }
-    path = tmp_path_factory.mktemp("minivla")
-    for part in (MiniVLAPolicy(config), *make_minivla_pre_post_processors(config, stats)):
-        part.save_pretrained(path)
-    return str(path)
-
-
-@pytest.fixture(scope="module")
 def policy_path(backbone_path, tmp_path_factory) -> str:
     torch.manual_seed(0)
     config = ahead_config(backbone_path, tau_flow=100.0)

@@ -68,25 +68,6 @@ def tiny_dataset(tmp_path_factory) -> Path:
     return root
 
 
-@pytest.fixture(scope="module")
-def backbone_path(tmp_path_factory) -> str:
-    from test_minivla import tiny_config
-
-    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
-    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
-
-    torch.manual_seed(0)
-    config = tiny_config()
-    stats = {
-        "observation.state": {"mean": torch.zeros(12), "std": torch.ones(12)},
-        "action": {"mean": torch.zeros(5), "std": torch.ones(5)},
-    }
-    path = tmp_path_factory.mktemp("minivla_for_train")
-    for part in (MiniVLAPolicy(config), *make_minivla_pre_post_processors(config, stats)):
-        part.save_pretrained(path)
-    return str(path)
-
-
 def lerobot_train(args: list[str]) -> subprocess.CompletedProcess:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
     cli = Path(sys.executable).with_name("lerobot-train")
