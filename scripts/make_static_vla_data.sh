@@ -21,3 +21,7 @@ rm -rf data/static_expert_4scenes
   --operation.repo_ids="['local/dyn_conveyor_static_expert', 'local/dyn_beam_static_expert', 'local/dyn_pole_push_static_expert', 'local/dyn_rolling_ball_static_expert']" \
   --operation.roots="['data/dyn_conveyor_static_expert', 'data/dyn_beam_static_expert', 'data/dyn_pole_push_static_expert', 'data/dyn_rolling_ball_static_expert']"
 echo "merged dataset: data/static_expert_4scenes"
+# Training-only target for minivla's auxiliary object-localization loss (configs/minivla/train_static.yaml).
+.venv/bin/lerobot-ahead-expose-privileged --dataset.repo_id=local/static_expert_4scenes \
+  --dataset.root=data/static_expert_4scenes --output.root=data/static_expert_4scenes_aux --overwrite=true
+echo "training dataset: data/static_expert_4scenes_aux"

@@ -156,3 +156,35 @@ def test_state_dims_limit_what_the_decoder_reads():
     assert not torch.allclose(policy.predict_action_chunk(moved), base)
     with pytest.raises(ValueError, match="state_dims"):
         tiny_config(state_dims=[-1])
+
+
+def test_object_position_loss_trains_the_encoder_and_is_not_an_input():
+    key = "observation.privileged.object_position"
+    features = {
+        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
+        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
+    }
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(_with_inputs(features))
+    assert key not in policy.config.input_features  # a training target, never a model input
+    b = batch(seed=5)
+    b[ACTION] = torch.randn(2, 8, 5)
+    action_only, info = policy.forward(b)
+    assert "object_l1_dm" not in info  # no target in the batch: the action loss alone
+    b[key] = torch.tensor([[0.5, -0.1, 0.08], [0.55, 0.1, 0.08]])
+    total, info = policy.forward(b)
+    assert info["object_l1_dm"] > 0
+    torch.testing.assert_close(total.item(), info["l1_loss"] + info["object_l1_dm"], rtol=1e-5, atol=1e-5)
+    policy.zero_grad()
+    tokens = policy.model.encode_patches(policy.model.preprocess_images(b[IMAGE]))
+    policy.model.locate_object(tokens).sum().backward()  # the object head reads the patch tokens
+    assert policy.model.patch_embed.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="object_position_key"):
+        tiny_config(object_position_key="privileged.object_position")
+
+
+def _with_inputs(features: dict) -> MiniVLAConfig:
+    config = tiny_config()
+    config.input_features = dict(features)
+    return config

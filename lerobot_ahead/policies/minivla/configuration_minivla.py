@@ -27,6 +27,13 @@ class MiniVLAConfig(PreTrainedConfig):
     n_action_steps: actions executed per query (1 = closed loop, re-query every step:
         the paper's "Retargeting VLA"; chunk_size = open-loop chunk execution).
     dropout: in encoder and decoder during training.
+    object_position_key: a training-only target, the object's world position (written by
+        ``lerobot-ahead-expose-privileged`` as ``observation.privileged.object_position``). When the
+        training batch has it, an auxiliary head regresses it from the spatial-softmax keypoints of
+        the patch tokens, so the encoder learns where the object is from dense supervision instead
+        of only through the action loss. Never an input feature: dropped from ``input_features``,
+        absent at inference. None: no auxiliary loss.
+    object_position_loss_weight: weight of that loss (L1 in decimeters) next to the action L1.
     optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
     """
 
@@ -58,6 +65,8 @@ class MiniVLAConfig(PreTrainedConfig):
     n_encoder_layers: int = 4
     n_decoder_layers: int = 2
     dropout: float = 0.1
+    object_position_key: str | None = "observation.privileged.object_position"
+    object_position_loss_weight: float = 1.0
 
     # Training preset
     optimizer_lr: float = 3e-4
@@ -87,8 +96,17 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(f"--policy.state_dims={self.state_dims} must list non-negative observation.state indices")
         if self.n_obs_steps != 1:
             raise ValueError(f"--policy.n_obs_steps={self.n_obs_steps}: minivla reads one frame (use 1)")
+        if self.object_position_key is not None and self.object_position_key.split(".")[0] != "observation":
+            raise ValueError(
+                f"--policy.object_position_key={self.object_position_key!r}: LeRobot passes only observation.* keys to "
+                "forward; expose it with lerobot-ahead-expose-privileged (observation.privileged.object_position)"
+            )
+        if self.object_position_loss_weight < 0:
+            raise ValueError(f"--policy.object_position_loss_weight={self.object_position_loss_weight} must be >= 0")
 
     def validate_features(self) -> None:
+        if self.object_position_key is not None:
+            self.input_features.pop(self.object_position_key, None)  # a training target, never a model input
         if len(self.image_features) != 1:
             raise ValueError(
                 f"minivla reads exactly one camera (the fixed third-person view); got image features "

@@ -85,6 +85,12 @@ class MiniVLA(nn.Module):
             self.keypoint_proj = nn.Linear(2, d)
             self.keypoint_embed = nn.Parameter(torch.randn(1, self.n_keypoints, d) * 0.02)
             self.keypoint_skip = nn.Linear(2 * self.n_keypoints, config.chunk_size * action_dim)
+        # Training-only auxiliary head (config.object_position_key): the object's world position from the keypoints.
+        # Dense supervision of "where is the object" in the tokens; measured without it: after 1200 steps the reach
+        # ignored the cup's position along the belt (docs/minivla.md). Unused at inference.
+        self.object_head = None
+        if config.object_position_key is not None and self.n_keypoints:
+            self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
         self.chunk_size, self.action_dim = config.chunk_size, action_dim
 
     def preprocess_images(self, images: Tensor) -> Tensor:
@@ -100,6 +106,17 @@ class MiniVLA(nn.Module):
             x = block(x)
         return self.encoder_norm(x)
 
+    def keypoints(self, patch_tokens: Tensor) -> Tensor:
+        """Spatial-softmax keypoints (B, K, 2): expected (row, col) in [-1, 1] under each learned score."""
+        weights = self.keypoint_score(self.keypoint_norm(patch_tokens)).softmax(dim=1)  # (B, N, K)
+        return torch.einsum("bnk,nc->bkc", weights, self.grid_coords)
+
+    def locate_object(self, patch_tokens: Tensor) -> Tensor:
+        """The auxiliary head's object position (B, 3) in meters, read from the keypoints of the tokens."""
+        if self.object_head is None:
+            raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
+        return self.object_head(self.keypoints(patch_tokens).flatten(1))
+
     def decode_actions(self, patch_tokens: Tensor, instruction: InstructionEmbedding, state: Tensor) -> Tensor:
         """Patch tokens (B, N, d), instruction, normalized state (B, S) -> normalized chunk (B, K, A)."""
         batch = patch_tokens.shape[0]
@@ -110,8 +127,7 @@ class MiniVLA(nn.Module):
         parts = [words, patches, proprio]
         keypoints = None
         if self.n_keypoints:
-            weights = self.keypoint_score(self.keypoint_norm(patch_tokens)).softmax(dim=1)  # (B, N, K)
-            keypoints = torch.einsum("bnk,nc->bkc", weights, self.grid_coords)  # (B, K, 2) expected (row, col)
+            keypoints = self.keypoints(patch_tokens)  # (B, K, 2) expected (row, col)
             parts.insert(2, self.keypoint_proj(keypoints) + self.keypoint_embed)
         memory = torch.cat(parts, dim=1)  # (B, L + N (+ K) + 1, d)
         extra = memory.shape[1] - words.shape[1]
@@ -158,12 +174,16 @@ class MiniVLAPolicy(PreTrainedPolicy):
     def encode_instruction(self, instructions: list[str]) -> InstructionEmbedding:
         return self.text_encoder(instructions, device=self.config.device or "cpu")
 
-    def _chunk(self, batch: dict[str, Tensor]) -> Tensor:
-        images = self.model.preprocess_images(batch[self.image_key])
+    def _chunk(self, batch: dict[str, Tensor], patch_tokens: Tensor | None = None) -> Tensor:
+        if patch_tokens is None:
+            patch_tokens = self._patch_tokens(batch)
         tasks = batch["task"]
-        instructions = [tasks] * images.shape[0] if isinstance(tasks, str) else list(tasks)
+        instructions = [tasks] * patch_tokens.shape[0] if isinstance(tasks, str) else list(tasks)
         instruction = self.encode_instruction(instructions)
-        return self.model.decode_actions(self.model.encode_patches(images), instruction, batch[OBS_STATE])
+        return self.model.decode_actions(patch_tokens, instruction, batch[OBS_STATE])
+
+    def _patch_tokens(self, batch: dict[str, Tensor]) -> Tensor:
+        return self.model.encode_patches(self.model.preprocess_images(batch[self.image_key]))
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
@@ -179,8 +199,19 @@ class MiniVLAPolicy(PreTrainedPolicy):
         return self._action_queue.popleft()
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
-        predicted = self._chunk(batch)  # (B, K, A)
+        """Action-chunk L1 (masked at episode ends), plus the auxiliary object-position L1 when the batch has it."""
+        patch_tokens = self._patch_tokens(batch)
+        predicted = self._chunk(batch, patch_tokens)  # (B, K, A)
         error = F.l1_loss(predicted, batch[ACTION], reduction="none")
         valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
-        loss = (error * valid).sum() / valid.expand_as(error).sum().clamp(min=1)
-        return loss, {"l1_loss": loss.item()}
+        action_loss = (error * valid).sum() / valid.expand_as(error).sum().clamp(min=1)
+        logs = {"l1_loss": action_loss.item()}
+        key = self.config.object_position_key
+        if self.model.object_head is None or key is None or key not in batch:
+            return action_loss, logs
+        target = batch[key].to(patch_tokens.dtype)
+        if target.ndim == 3:  # (B, T, 3) when observation delta indices are set: the current frame is the last
+            target = target[:, -1]
+        object_loss = 10.0 * F.l1_loss(self.model.locate_object(patch_tokens), target)  # decimeters
+        logs["object_l1_dm"] = object_loss.item()
+        return action_loss + self.config.object_position_loss_weight * object_loss, logs
