@@ -170,7 +170,7 @@ def test_object_position_loss_trains_the_encoder_and_is_not_an_input():
     assert key not in policy.config.input_features  # a training target, never a model input
     b = batch(seed=5)
     b[ACTION] = torch.randn(2, 8, 5)
-    action_only, info = policy.forward(b)
+    _, info = policy.forward(b)
     assert "object_l1_dm" not in info  # no target in the batch: the action loss alone
     b[key] = torch.tensor([[0.5, -0.1, 0.08], [0.55, 0.1, 0.08]])
     total, info = policy.forward(b)
