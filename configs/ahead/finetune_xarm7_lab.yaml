@@ -5,7 +5,8 @@
 # steps = 5 epochs x frames / 64: set --steps from the dataset's meta/info.json total_frames
 # (e.g. 200 trajectories x 300 frames = 60000 frames -> 4688 steps).
 # Run:  lerobot-train --config_path=configs/ahead/finetune_xarm7_lab.yaml \
-#         --policy.path=outputs/train/ahead_pretrain_stage3/checkpoints/last/pretrained_model --steps=<5 epochs>
+#         --policy.path=outputs/train/ahead_pretrain_stage3/checkpoints/last/pretrained_model --steps=<5 epochs> \
+#         --policy.sampling_weights_path=null   # the stage-3 curriculum weights belong to the pretraining corpus
 dataset:
   repo_id: local/xarm7_lab_tokens
 policy:

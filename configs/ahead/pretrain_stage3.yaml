@@ -6,8 +6,18 @@
 # Run (GPU box; the paper uses 8xH100, batch 256, 200K steps in total over the three stages):
 #   accelerate launch --multi_gpu --num_processes=8 $(which lerobot-train) --config_path=configs/ahead/pretrain_stage3.yaml
 #   --policy.path=outputs/train/ahead_pretrain_stage2/checkpoints/last/pretrained_model
-# Not available yet (issue "motion features" curriculum/weighting): the stage-3 per-sequence sampling weights
-# (feature-distance factor 1-5 x source factor 1 egocentric / 3 fixed-camera); stage 3 here samples uniformly.
+#   --policy.sampling_weights_path=meta/lerobot_ahead_sampling_weights.parquet
+# (with --policy.path on the command line LeRobot takes the policy fields from that checkpoint plus the
+# command line, not from the policy section below: the weights must be named on the command line.)
+# Domain-similarity weighting: each episode's sampling weight = feature-distance factor 1-5 (Fréchet distance
+# of its pooled VLA tokens to the nearest deployment distribution, Franka sim / xArm 7 lab, by rank percentile)
+# x source factor (1 egocentric, 3 fixed camera). Compute it once, after the merge:
+#   lerobot-ahead-curriculum-weights --config_path=configs/ahead/curriculum_weights_stage3.yaml
+# which writes meta/lerobot_ahead_sampling_weights.parquet into the merged dataset; sampling_weights_path
+# below is relative to the dataset root. lerobot-train samples frames uniformly (no sampler hook), so the
+# world-model loss is importance-weighted by weight / episode length: in expectation the loss of drawing
+# episodes with probability proportional to their weight (AheadWorldModel.world_model_losses).
+# A later fine-tuning run from this checkpoint inherits the field: pass --policy.sampling_weights_path=null.
 dataset:
   repo_id: local/pretrain_stage3_tokens
 policy:
@@ -15,6 +25,8 @@ policy:
   backbone_path: checkpoints/minivla_static
   stage: world_model
   tau_flow: 3.07
+  sampling_weights_path: meta/lerobot_ahead_sampling_weights.parquet
+  sampling_weights_normalize_length: true
   device: cuda
   push_to_hub: false
   scheduler_warmup_steps: 2000

@@ -54,6 +54,18 @@ class AheadConfig(PreTrainedConfig):
     execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
         (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
     fps: control rate (dt = 1/fps in the kinematic update V_k = V_0 + A k dt).
+    sampling_weights_path: Stage 3's per-sequence sampling weights (Appendix A "Training Protocol",
+        Phase 2: feature-distance factor 1-5 x source factor 1/3), the table written once by
+        ``lerobot-ahead-curriculum-weights``; None (default): every frame counts the same. A relative
+        path is inside the training dataset's root, so ``meta/lerobot_ahead_sampling_weights.parquet``
+        is the command's default output. Used by the world-model stage only. Departure: lerobot-train
+        cannot sample by weight (its sampler is fixed), so the loss is importance-weighted instead
+        (``AheadWorldModel.world_model_losses`` states what that is equivalent to). A fine-tuning run
+        from a checkpoint trained with weights inherits this field: set it to null there.
+    sampling_weights_normalize_length: True (the paper's unit is the sequence): an episode's weight is
+        its probability of being drawn whatever its length, i.e. a frame's importance is weight / length;
+        False: a frame's importance is its episode's weight (long episodes count more, as in uniform
+        frame sampling).
     """
 
     # Frozen VLA
@@ -130,6 +142,10 @@ class AheadConfig(PreTrainedConfig):
     scheduler_decay_steps: int = 200_000
     scheduler_decay_lr: float = 3e-6
 
+    # Curriculum sampling weights (Appendix A "Training Protocol", Phase 2, Stage 3)
+    sampling_weights_path: str | None = None
+    sampling_weights_normalize_length: bool = True
+
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.backbone_adapter not in BACKBONE_ADAPTERS:
@@ -157,6 +173,8 @@ class AheadConfig(PreTrainedConfig):
                 f"--policy.encoder_dim={self.encoder_dim} must be divisible by "
                 f"--policy.encoder_heads={self.encoder_heads}"
             )
+        if self.sampling_weights_path is not None and not str(self.sampling_weights_path).strip():
+            raise ValueError("--policy.sampling_weights_path is empty: give the weights table, or null for none")
         if not 1 <= self.n_action_steps <= self.chunk_size:
             raise ValueError(f"--policy.n_action_steps={self.n_action_steps} must be in [1, {self.chunk_size}]")
 

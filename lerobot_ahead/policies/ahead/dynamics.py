@@ -121,14 +121,30 @@ class FlowMatchingDynamics(nn.Module):
         time = self.input_time(self.time(tau)) if time is None else time
         return self.output(self.blocks(self.input_x(x) + context + time))
 
+    def euler_times(self, steps: int, like: Tensor) -> Tensor:
+        """The time part of the first layer at the ``steps`` Euler times ``tau = i / steps``: ``(steps, hidden)``.
+
+        The same for every sample and every rollout step, so a rollout computes it once.
+        """
+        taus = torch.arange(steps, device=like.device, dtype=like.dtype) * (1.0 / steps)
+        return self.input_time(self.time(taus))
+
     def sample(
-        self, previous: Tensor, condition: Tensor, steps: int, generator: torch.Generator | None = None
+        self,
+        previous: Tensor,
+        condition: Tensor,
+        steps: int,
+        generator: torch.Generator | None = None,
+        times: Tensor | None = None,
     ) -> Tensor:
-        """Integrate from noise at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps."""
+        """Integrate from noise at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps.
+
+        ``times``: :meth:`euler_times` for these ``steps``, when the caller already has it.
+        """
         x = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
         h = 1.0 / steps
         taus = torch.arange(steps, device=x.device, dtype=x.dtype) * h
-        times = self.input_time(self.time(taus))  # (steps, hidden), shared by the whole batch
+        times = self.euler_times(steps, x) if times is None else times  # (steps, hidden), shared by the batch
         context = self.context(previous, condition)
         for step in range(steps):
             tau = taus[step].expand(x.shape[0])

@@ -10,7 +10,10 @@ written once by ``lerobot-ahead-cache-tokens``: the paper's Phase 1) and of the 
 (``observation.motion.<camera>.velocity|acceleration``, ``lerobot-ahead-enrich-motion``); a dataset
 without tokens but with the camera's frames is encoded on the fly (slow: 9 video frames per sample).
 ``stage=world_model`` trains saliency, encoder, dynamics and decoder; ``stage=alignment`` only the
-alignment layer, through the frozen action decoder (Eq. alignment-loss).
+alignment layer, through the frozen action decoder (Eq. alignment-loss). With
+``sampling_weights_path`` (Stage 3 of the curriculum, Appendix A "Training Protocol", Phase 2) the
+world-model loss is importance-weighted per sample by its episode's stored weight, looked up by the
+batch's ``episode_index`` (lerobot_ahead.datasets.sampling_weights).
 
 Inference (``select_action``): per-environment motion buffer (motion_buffer.py), frozen encoder,
 world-model prediction with adaptive halting, splice, frozen action decoder; the execution mode
@@ -32,12 +35,14 @@ from torch import Tensor
 
 from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone, InstructionEmbedding
 from lerobot_ahead.datasets.motion_features import motion_keys
+from lerobot_ahead.datasets.sampling_weights import EpisodeWeights, resolve_weights_path
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import splice
 from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
 from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
 
+EPISODE_INDEX = "episode_index"  # kept in the batch by LeRobot (processor/converters.py _COMPLEMENTARY_KEYS)
 PAPER_PARAMETERS_M = {"encoder": 2.6, "dynamics": 1.1, "decoder": 0.8, "saliency": 0.3, "alignment": 0.1}
 
 
@@ -87,8 +92,12 @@ class AheadPolicy(PreTrainedPolicy):
         self.model = AheadWorldModel(config, backbone.token_dim, instruction_dim, grid)
         self.velocity_key, self.acceleration_key = motion_keys(config.camera_key)
         self.set_stage(config.stage)
+        self._dataset_meta = dataset_meta
+        self.sampling_weights: EpisodeWeights | None = None
         if dataset_meta is not None:
             check_training_dataset(config, dataset_meta, backbone)
+            if config.stage == "world_model" and config.sampling_weights_path is not None:
+                self.sampling_weights = load_sampling_weights(config, dataset_meta)  # fail before training starts
         self._motion = BatchedMotionBuffer(
             config.motion_estimator, config.motion_estimator_params, config.fps, backbone.grid.patch_size
         )
@@ -179,8 +188,22 @@ class AheadPolicy(PreTrainedPolicy):
             state = state[:, 0] if state.ndim == 3 else state
             loss = self.alignment_loss(tokens, velocity, acceleration, valid, instruction, state)
             return loss, {"alignment": loss.item()}
-        losses = self.model.world_model_losses(tokens, velocity, acceleration, valid, instruction)
+        weight = self.sample_weight(batch)
+        losses = self.model.world_model_losses(tokens, velocity, acceleration, valid, instruction, weight)
         return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
+
+    def sample_weight(self, batch: dict) -> Tensor | None:
+        """``(B,)`` importance weights of the batch's episodes, or None without ``sampling_weights_path``."""
+        if self.config.sampling_weights_path is None:
+            return None
+        if self.sampling_weights is None:  # built without dataset metadata, or the stage changed since
+            self.sampling_weights = load_sampling_weights(self.config, self._dataset_meta)
+        if EPISODE_INDEX not in batch:
+            raise AheadInputError(
+                f"--policy.sampling_weights_path is set but the batch has no {EPISODE_INDEX} to look the weights up "
+                "by (LeRobot's dataset provides it)"
+            )
+        return self.sampling_weights(batch[EPISODE_INDEX])
 
     def alignment_loss(
         self,
@@ -295,6 +318,17 @@ def ahead_card_section(config: AheadConfig, dataset_repo_id: str) -> str:
         if results.exists():
             lines += ["### Measured results", "", results.read_text().strip(), ""]
     return "\n".join(lines)
+
+
+def load_sampling_weights(config: AheadConfig, dataset_meta=None) -> EpisodeWeights:
+    """The stored weights ``config.sampling_weights_path`` names, checked against the training dataset's
+    episodes when its metadata is known (a clear error naming lerobot-ahead-curriculum-weights otherwise)."""
+    root = None if dataset_meta is None else dataset_meta.root
+    path = resolve_weights_path(config.sampling_weights_path, root)
+    lengths = None if dataset_meta is None else dataset_meta.episodes["length"]
+    weights = EpisodeWeights.load(path, lengths, config.sampling_weights_normalize_length)
+    logging.info("AHEAD: sampling weights of %d episodes from %s", len(weights), path)
+    return weights
 
 
 def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVLABackbone) -> None:

@@ -159,10 +159,11 @@ class AheadWorldModel(nn.Module):
         horizon = torch.full((b,), k_max, dtype=torch.long, device=z.device)
         halted = torch.zeros(b, dtype=torch.bool, device=z.device)
         means, uncertainty = [], []
+        times = self.dynamics.euler_times(cfg.euler_steps, z)  # the same at every rollout step
         for k in range(1, k_max + 1):
             v_k = velocity_noise(kinematic_velocity(v0, acc, k, cfg.dt), cfg.velocity_noise, generator)
             condition = self.dynamics.motion(self.motion_features(v_k, acc), index, keep)
-            chains = self.dynamics.sample(chains, condition, cfg.euler_steps, generator)
+            chains = self.dynamics.sample(chains, condition, cfg.euler_steps, generator, times=times)
             samples = chains.view(b, s, -1)
             means.append(samples.mean(1))
             uncertainty.append(sample_variance(samples))
@@ -221,10 +222,41 @@ class AheadWorldModel(nn.Module):
 
     # ----- training -----
     def world_model_losses(
-        self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, valid: Tensor, instruction: InstructionEmbedding
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        valid: Tensor,
+        instruction: InstructionEmbedding,
+        sample_weight: Tensor | None = None,
     ) -> dict[str, Tensor]:
-        """``tokens (B, T, N, d)``, ``velocity/acceleration (B, T, N, 2)`` for frames t..t+K, ``valid (B, T)``."""
+        """``tokens (B, T, N, d)``, ``velocity/acceleration (B, T, N, 2)`` for frames t..t+K, ``valid (B, T)``.
+
+        ``sample_weight (B,)``: importance weights of the samples (Appendix A "Training Protocol", Phase 2:
+        Stage 3's per-sequence sampling weights, sampling_weights.py), normalized here to mean 1 over the
+        batch. Each term becomes a weighted mean: ``sum_b r_b sum_k m_bk l_bk / sum_b r_b sum_k m_bk``
+        over the valid (``m``) steps, so a batch without padding gets ``sum_b r_b L_b / sum_b r_b`` with
+        ``L_b`` the sample's own unweighted loss. Equivalence: LeRobot draws frames uniformly (episode
+        ``e`` with probability ``len_e / F``); with ``r = w_e / len_e`` the expected weighted loss
+        ``E_uniform[r L] / E_uniform[r]`` equals the loss expected when episodes are drawn with
+        probability ``w_e / sum w`` and a frame uniformly within (the paper's "each sequence receives a
+        sampling weight"); with ``r = w_e`` it is frames drawn with probability proportional to ``w_e``.
+        The per-batch normalization (``sum_b r_b`` instead of the dataset-wide ``B E_uniform[r]``) makes
+        this a self-normalized importance-sampling estimate: the loss keeps the unweighted scale, and its
+        gradient matches the weighted-sampling one in the large-batch limit (ratio bias O(1/B)); it is
+        about as noisy as a batch of ``B E[r]^2 / E[r^2]`` samples (lerobot-ahead-curriculum-weights
+        reports that fraction). None: every sample counts once (the unweighted losses, unchanged).
+        """
         cfg = self.config
+        if sample_weight is not None:
+            if sample_weight.shape != tokens.shape[:1] or not bool(
+                torch.isfinite(sample_weight).all() and (sample_weight >= 0).all() and sample_weight.sum() > 0
+            ):
+                raise ValueError(
+                    f"sample_weight must be finite, >= 0, not all 0, of shape ({tokens.shape[0]},); "
+                    f"got shape {tuple(sample_weight.shape)}"
+                )
+            sample_weight = (sample_weight / sample_weight.mean()).to(tokens.dtype)
         horizon = tokens.shape[1] - 1
         _, saliency, selection = self.select(tokens[:, 0], velocity[:, 0], acceleration[:, 0], instruction)
         index, keep = selection.index, selection.keep
@@ -254,7 +286,9 @@ class AheadWorldModel(nn.Module):
             rec_terms.append(token_error(self.decoder(estimate, current, index), true_tokens[:, k]))
             previous = targets[:, k - 1]
         future_valid = valid[:, 1:].to(tokens.dtype)  # (B, K)
-        count = future_valid.sum().clamp(min=1.0)
+        if sample_weight is not None:
+            future_valid = future_valid * sample_weight[:, None]
+        count = future_valid.sum().clamp(min=1e-12)  # integer counts when unweighted: as clamp(min=1)
         flow_matching = (torch.stack(fm_terms, 1) * future_valid).sum() / count
         reconstruction = (torch.stack(rec_terms, 1) * future_valid).sum() / count
 
@@ -264,12 +298,18 @@ class AheadWorldModel(nn.Module):
         z_pick = self.encoder(selected[rows, pick], index, keep)
         ae = token_error(self.decoder(z_pick, current, index), true_tokens[rows, pick])
         ae_valid = valid[rows, pick].to(tokens.dtype)
-        autoencoding = (ae * ae_valid).sum() / ae_valid.sum().clamp(min=1.0)
+        if sample_weight is not None:
+            ae_valid = ae_valid * sample_weight
+        autoencoding = (ae * ae_valid).sum() / ae_valid.sum().clamp(min=1e-12)
 
         change = (tokens[:, 1:] - tokens[:, :1]).norm(dim=-1) / tokens[:, :1].norm(dim=-1).clamp(min=1e-6)
         change = change.masked_fill(~valid[:, 1:, None], 0.0).amax(1)  # (B, N)
         target_salient = (change > cfg.saliency_change_threshold).to(tokens.dtype)
-        saliency_loss = F.binary_cross_entropy_with_logits(saliency.logits, target_salient)
+        if sample_weight is None:
+            saliency_loss = F.binary_cross_entropy_with_logits(saliency.logits, target_salient)
+        else:
+            per_sample = F.binary_cross_entropy_with_logits(saliency.logits, target_salient, reduction="none").mean(1)
+            saliency_loss = (per_sample * sample_weight).sum() / sample_weight.sum()
 
         total = flow_matching + reconstruction + autoencoding + cfg.saliency_loss_weight * saliency_loss
         return {
