@@ -185,6 +185,14 @@ class TokenLayout:
     token_dim: int
 
 
+def require_token_cache(root: Path, what: str, fix: str):
+    """The token-cache sidecar of the dataset at ``root``, or an error naming ``what`` and the ``fix``."""
+    info = read_token_cache_info(root)
+    if info is None:
+        raise SamplingWeightsError(f"{what} at {root} is no token cache (no {TOKEN_CACHE_INFO_FILE}): {fix}")
+    return info
+
+
 def check_fingerprints(cfg: CurriculumWeightsConfig, root: Path, deployment_roots: list[Path]) -> TokenLayout:
     """One backbone for all token caches (merged dataset if it has a sidecar, local sources, deployments)."""
     found: dict[str, Any] = {}
@@ -196,21 +204,15 @@ def check_fingerprints(cfg: CurriculumWeightsConfig, root: Path, deployment_root
         if source_root is None:
             logging.warning("source %s is not here: its fingerprint is not checked", source.name)
             continue
-        info = read_token_cache_info(source_root)
-        if info is None:
-            raise SamplingWeightsError(
-                f"source {source.name} at {source_root} is no token cache (no {TOKEN_CACHE_INFO_FILE}): give the "
-                "token caches that were merged (lerobot-ahead-cache-tokens outputs)"
-            )
-        found[f"source {source.name}"] = info
+        what = f"source {source.name}"
+        found[what] = require_token_cache(
+            source_root, what, "give the token caches that were merged (lerobot-ahead-cache-tokens outputs)"
+        )
     for ref, deployment_root in zip(cfg.deployments, deployment_roots, strict=True):
-        info = read_token_cache_info(deployment_root)
-        if info is None:
-            raise SamplingWeightsError(
-                f"deployment {ref.repo_id} at {deployment_root} is no token cache (no {TOKEN_CACHE_INFO_FILE}): "
-                "cache its tokens with lerobot-ahead-cache-tokens and the training backbone first"
-            )
-        found[f"deployment {ref.repo_id}"] = info
+        what = f"deployment {ref.repo_id}"
+        found[what] = require_token_cache(
+            deployment_root, what, "cache its tokens with lerobot-ahead-cache-tokens and the training backbone first"
+        )
     fingerprints = {what: info.fingerprint for what, info in found.items()}
     if len(set(fingerprints.values())) > 1:
         listing = "; ".join(f"{what}: {fp}" for what, fp in fingerprints.items())
