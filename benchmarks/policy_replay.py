@@ -23,7 +23,7 @@ import torch
 
 def replay(args: argparse.Namespace) -> dict:
     from lerobot.configs.policies import PreTrainedConfig
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
     from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
     import lerobot_ahead  # noqa: F401  (registers minivla and ahead)
@@ -33,13 +33,17 @@ def replay(args: argparse.Namespace) -> dict:
     config.device = "cpu"
     policy = get_policy_class(config.type).from_pretrained(args.policy_path, config=config).eval()
     preprocess, postprocess = make_pre_post_processors(config, pretrained_path=args.policy_path)
+    total = LeRobotDatasetMetadata(args.dataset_repo_id, root=args.dataset_root).total_episodes
+    missing = [e for e in args.episodes if not 0 <= e < total]
+    if missing:
+        raise SystemExit(
+            f"policy_replay: episode {missing[0]} is not in {args.dataset_repo_id} (it has episodes 0..{total - 1})"
+        )
     dataset = LeRobotDataset(args.dataset_repo_id, root=args.dataset_root, episodes=args.episodes)
     episode_of = np.asarray(dataset.hf_dataset["episode_index"])
     rows = []
     for episode in args.episodes:
         frames = np.flatnonzero(episode_of == episode)
-        if len(frames) == 0:
-            raise SystemExit(f"policy_replay: episode {episode} is not in {args.dataset_repo_id}")
         for offset in range(0, len(frames), args.stride):
             item = dataset[int(frames[offset])]
             batch = {k: v.unsqueeze(0) if isinstance(v, torch.Tensor) else [v] for k, v in item.items()}
@@ -52,11 +56,15 @@ def replay(args: argparse.Namespace) -> dict:
     result = {"policy_path": args.policy_path, "dataset": args.dataset_repo_id, "episodes": args.episodes,
               "stride": args.stride, "early_frames": args.early, "action_names": list(names), "phases": {}}  # fmt: skip
     for phase, keep in (("early", True), ("rest", False)):
-        errors = np.stack([r["error"] for r in rows if r["early"] == keep])
+        errors = [r["error"] for r in rows if r["early"] == keep]
+        if not errors:
+            continue
+        errors = np.stack(errors)
+        stderr = errors.std(0, ddof=1) / np.sqrt(len(errors)) if len(errors) > 1 else np.full(errors.shape[1], np.nan)
         result["phases"][phase] = {
             "frames": len(errors),
             "mean_abs_error": errors.mean(0).round(4).tolist(),
-            "stderr": (errors.std(0, ddof=1) / np.sqrt(len(errors))).round(4).tolist(),
+            "stderr": [None if np.isnan(v) else round(float(v), 4) for v in stderr],
         }
     return result
 
@@ -76,7 +84,10 @@ def main(argv: list[str] | None = None) -> None:
     names = result["action_names"]
     print(f"| phase | frames | {' | '.join(names)} |\n|---|---:|{'---:|' * len(names)}")
     for phase, stats in result["phases"].items():
-        cells = " | ".join(f"{m:.3f} ± {s:.3f}" for m, s in zip(stats["mean_abs_error"], stats["stderr"], strict=True))
+        cells = " | ".join(
+            f"{m:.3f}" + ("" if s is None else f" ± {s:.3f}")
+            for m, s in zip(stats["mean_abs_error"], stats["stderr"], strict=True)
+        )
         print(f"| {phase} | {stats['frames']} | {cells} |")
     if args.out is not None:
         args.out.write_text(json.dumps(result, indent=1) + "\n")

@@ -280,3 +280,28 @@ def test_config_errors_name_the_field():
         AheadConfig(n_samples=1)
     assert AheadConfig(execution_mode="open_loop").n_action_steps == 8
     assert AheadConfig().observation_delta_indices == list(range(9))
+
+
+def test_a_relative_action_backbone_gets_absolute_targets(tmp_path):
+    """The frozen VLA predicts action - state: AHEAD's postprocessor adds back the state its preprocessor saw."""
+    from test_minivla import tiny_config
+
+    from lerobot_ahead.policies.ahead.processor_ahead import make_ahead_pre_post_processors
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    vla = tiny_config(use_relative_actions=True)
+    vla.action_feature_names = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
+    stats = {
+        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
+        ACTION: {"mean": torch.zeros(5), "std": torch.ones(5)},
+    }
+    for part in (MiniVLAPolicy(vla), *make_minivla_pre_post_processors(vla, stats)):
+        part.save_pretrained(tmp_path)
+    pre, post = make_ahead_pre_post_processors(ahead_config(str(tmp_path)))
+    state = torch.arange(12, dtype=torch.float32).unsqueeze(0)
+    pre({OBS_STATE: state, "task": [TASK]})
+    torch.testing.assert_close(post(torch.ones(1, 5)), torch.tensor([[1.0, 2.0, 3.0, 4.0, 1.0]]))
+    training = training_batch()
+    training[ACTION] = torch.randn(3, 5)  # a dataset action rides along in world-model batches: left untouched
+    torch.testing.assert_close(pre(training)[ACTION], training[ACTION])

@@ -188,3 +188,122 @@ def _with_inputs(features: dict) -> MiniVLAConfig:
     config = tiny_config()
     config.input_features = dict(features)
     return config
+
+
+def test_relative_object_target_is_the_offset_from_the_raw_tcp():
+    key = "observation.privileged.object_position"
+    features = {
+        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
+        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
+    }
+    config = _with_inputs(features)
+    config.object_position_relative = True
+    b = batch(seed=6)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[key] = torch.tensor([[0.5, -0.1, 0.08], [0.55, 0.1, 0.08]])
+    with pytest.raises(ValueError, match="object_position_relative"):
+        MiniVLAPolicy(config).forward(b)  # no dataset statistics: the raw TCP is unknown
+    stats = {OBS_STATE: {"mean": torch.full((12,), 0.3), "std": torch.full((12,), 0.2)}}
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config, dataset_stats=stats).eval()  # no dropout: two passes agree
+    tokens = policy.model.encode_patches(policy.model.preprocess_images(b[IMAGE]))
+    offset = b[key] - (b[OBS_STATE][:, :3] * 0.2 + 0.3)
+    expected = 10.0 * torch.nn.functional.l1_loss(policy.model.locate_object(tokens), offset)
+    _, info = policy.forward(b)
+    torch.testing.assert_close(info["object_l1_dm"], expected.item(), rtol=1e-5, atol=1e-6)
+
+
+def test_relative_actions_round_trip_through_the_saved_processors(tmp_path):
+    """use_relative_actions: training targets are action - state (gripper kept absolute); the saved
+    postprocessor adds back the state the preprocessor saw, also after reloading from disk."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    config = tiny_config(use_relative_actions=True)
+    config.action_feature_names = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
+    stats = {
+        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
+        ACTION: {"mean": torch.zeros(5), "std": torch.full((5,), 2.0)},
+    }
+    pre, post = make_minivla_pre_post_processors(config, stats)
+    state = torch.arange(12, dtype=torch.float32).unsqueeze(0)
+    action = torch.full((1, 8, 5), 10.0)
+    out = pre({OBS_STATE: state, ACTION: action, IMAGE: torch.rand(1, 3, 224, 224), "task": [TASK]})
+    expected = (action - torch.tensor([0.0, 1.0, 2.0, 3.0, 0.0])) / 2.0  # relative, then normalized
+    torch.testing.assert_close(out[ACTION], expected)
+    for part in (MiniVLAPolicy(config), pre, post):
+        part.save_pretrained(tmp_path)
+    config.pretrained_path = str(tmp_path)
+    pre, post = make_pre_post_processors(config, pretrained_path=str(tmp_path))
+    pre({OBS_STATE: state, IMAGE: torch.rand(1, 3, 224, 224), "task": [TASK]})
+    executed = post(torch.ones(1, 5))
+    torch.testing.assert_close(executed, torch.tensor([[2.0, 3.0, 4.0, 5.0, 2.0]]))
+
+
+CELL_CAMERA = {"keypoint_camera_position": [1.2, 0.45, 0.9], "keypoint_camera_target": [0.38, 0.0, 0.22]}
+
+
+def test_pinhole_grid_puts_the_rendered_cup_in_its_patch():
+    """The supervised-keypoint projection against MuJoCo's own render of the conveyor cell (the red cup)."""
+    import gymnasium as gym
+
+    from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+    from lerobot_ahead.policies.minivla.keypoint_targets import PinholeGrid
+    from lerobot_ahead.sim.scene_builder import CameraPose
+
+    pose = CameraPose()
+    assert [list(pose.position), list(pose.target)] == list(CELL_CAMERA.values())  # the configs' camera is the cell's
+    grid = PinholeGrid(list(pose.position), list(pose.target), pose.fovy_deg, 224, 16)
+    torch.testing.assert_close(grid(torch.tensor([pose.target], dtype=torch.float32)), torch.tensor([[6.5, 6.5]]))
+    cfg = DynConveyorEnvConfig()
+    env = gym.make(cfg.gym_id, disable_env_checker=True, **cfg.gym_kwargs)
+    for seed in (3, 4):
+        observation, _ = env.reset(seed=seed)
+        cup = env.unwrapped.privileged_state().object_position
+        row, col = grid(torch.as_tensor(cup[None], dtype=torch.float32))[0].round().int().tolist()
+        patch = observation["pixels"]["front"][16 * row : 16 * row + 16, 16 * col : 16 * col + 16].astype(int)
+        red = (patch[..., 0] > 100) & (patch[..., 1] < 60) & (patch[..., 2] < 60)
+        assert red.sum() >= 10, (seed, row, col)  # the cup's pixels are in the patch it projects to
+    env.close()
+
+
+def test_supervised_keypoints_train_the_score_maps_towards_object_and_tcp():
+    from lerobot_ahead.policies.minivla.keypoint_targets import soft_patch_targets
+
+    target = soft_patch_targets(torch.tensor([[3.0, 9.0], [0.2, 13.4]]), 14, 0.5)
+    torch.testing.assert_close(target.sum(-1), torch.ones(2))
+    assert target.argmax(-1).tolist() == [3 * 14 + 9, 0 * 14 + 13]
+    key = "observation.privileged.object_position"
+    features = {
+        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
+        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
+    }
+    config = _with_inputs(features)
+    for name, value in CELL_CAMERA.items():
+        setattr(config, name, value)
+    stats = {OBS_STATE: {"mean": torch.full((12,), 0.3), "std": torch.full((12,), 0.2)}}
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config, dataset_stats=stats).eval()
+    b = batch(seed=7)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[key] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.12]])
+    total, info = policy.forward(b)
+    assert {"kp_object_ce", "kp_tcp_ce", "kp_object_err_patches", "kp_tcp_err_patches"} <= info.keys()
+    assert info["kp_object_ce"] > 1.0  # untrained: far from the one-patch target
+    rest = info["l1_loss"] + info["object_l1_dm"]
+    torch.testing.assert_close(
+        total.item(), rest + 0.2 * (info["kp_object_ce"] + info["kp_tcp_ce"]), rtol=1e-5, atol=1e-5
+    )
+    optimizer = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    policy.train()
+    for _ in range(30):  # the score maps learn the two fixed targets
+        optimizer.zero_grad()
+        policy.forward(b)[0].backward()
+        optimizer.step()
+    _, after = policy.eval().forward(b)
+    assert after["kp_object_ce"] < info["kp_object_ce"] - 1.0
+    with pytest.raises(ValueError, match="keypoint_camera_target"):
+        tiny_config(keypoint_camera_position=[1.0, 0.0, 1.0])

@@ -5,6 +5,9 @@ action normalized with *its* dataset's statistics, so AHEAD normalizes ``observa
 unnormalizes ``action`` with exactly those (read from the backbone checkpoint's saved preprocessor),
 whatever dataset the world model is trained on. VLA tokens and motion features are not normalized:
 the world model works in the VLA's raw feature space (Section 4.2), motion is scaled inside the model.
+A VLA trained on relative actions (``use_relative_actions``) gets LeRobot's absolute-action step
+here too, with the VLA's settings, so the decoded chunk becomes absolute targets (decoded action +
+current state) as the VLA's own postprocessor would.
 """
 
 from typing import Any
@@ -12,10 +15,13 @@ from typing import Any
 import torch
 from lerobot.configs.types import FeatureType
 from lerobot.processor import (
+    AbsoluteActionsProcessorStep,
     NormalizerProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
-    make_default_pre_post_processors,
+    RelativeActionsProcessorStep,
+    make_default_policy_processor_steps,
+    make_policy_processor_pipelines,
 )
 from lerobot.utils.constants import ACTION, OBS_STATE
 
@@ -23,8 +29,7 @@ from lerobot_ahead.backbones.interface import BackboneError
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 
 
-def backbone_statistics(config: AheadConfig) -> dict[str, dict[str, torch.Tensor]]:
-    """``observation.state`` and ``action`` statistics of the frozen VLA (from its saved preprocessor)."""
+def _backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
     try:
         pipeline = PolicyProcessorPipeline.from_pretrained(
             config.backbone_path, config_filename="policy_preprocessor.json", revision=config.backbone_revision
@@ -34,6 +39,12 @@ def backbone_statistics(config: AheadConfig) -> dict[str, dict[str, torch.Tensor
             f"cannot read the frozen VLA's preprocessor from {config.backbone_path!r} ({err}); point "
             "--policy.backbone_path at a checkpoint folder written by lerobot-train (it holds policy_preprocessor.json)"
         ) from err
+    return pipeline
+
+
+def backbone_statistics(config: AheadConfig) -> dict[str, dict[str, torch.Tensor]]:
+    """``observation.state`` and ``action`` statistics of the frozen VLA (from its saved preprocessor)."""
+    pipeline = _backbone_preprocessor(config)
     for step in pipeline.steps:
         if isinstance(step, NormalizerProcessorStep):
             stats = {k: v for k, v in step.stats.items() if k in (OBS_STATE, ACTION)}
@@ -55,4 +66,32 @@ def make_ahead_pre_post_processors(
     for key, feature in config.input_features.items():
         if feature.type is FeatureType.STATE and key != OBS_STATE:
             stats.pop(key, None)  # tokens and motion stay raw
-    return make_default_pre_post_processors(config, stats, normalizer_device=config.device)
+    steps = make_default_policy_processor_steps(config, stats, normalizer_device=config.device)
+    backbone_relative = backbone_relative_actions(config)
+    relative = None
+    if backbone_relative is not None:
+        # Disabled: it only remembers the state it saw (AHEAD's training batches hold no action chunk for the VLA;
+        # its losses are in token space), and the absolute step adds that state to the decoded relative action.
+        relative = RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))
+    return make_policy_processor_pipelines(
+        input_steps=[
+            steps.rename_observations,
+            steps.add_batch_dim,
+            *([relative] if relative else []),
+            steps.to_device,
+            steps.normalize,
+        ],
+        output_steps=[
+            steps.unnormalize,
+            *([AbsoluteActionsProcessorStep(enabled=True, relative_step=relative)] if relative else []),
+            steps.to_cpu,
+        ],
+    )
+
+
+def backbone_relative_actions(config: AheadConfig) -> RelativeActionsProcessorStep | None:
+    """The frozen VLA's enabled relative-action step (None: it predicts absolute actions)."""
+    for step in _backbone_preprocessor(config).steps:
+        if isinstance(step, RelativeActionsProcessorStep) and step.enabled:
+            return step
+    return None

@@ -34,6 +34,29 @@ class MiniVLAConfig(PreTrainedConfig):
         of only through the action loss. Never an input feature: dropped from ``input_features``,
         absent at inference. None: no auxiliary loss.
     object_position_loss_weight: weight of that loss (L1 in decimeters) next to the action L1.
+    object_position_relative: regress the object's offset from the TCP (object - TCP x, y, z) instead of
+        its world position. The offset is what a relative action needs, and it is nearly invariant to
+        the per-episode camera jitter (Appendix B: +-1 cm, +-1 deg, about 2 cm at the table), which
+        an absolute position read from one camera is not. Needs the dataset's ``observation.state``
+        statistics (``lerobot-train`` passes them) to recover the raw TCP from the normalized state.
+    use_relative_actions: train on and predict actions relative to the current state (action - state
+        for every dimension but those named in ``relative_exclude_joints``), with LeRobot's own
+        ``RelativeActionsProcessorStep`` / ``AbsoluteActionsProcessorStep`` pair as pi0.5 does (OpenPI's
+        delta actions; OpenVLA-OFT predicts deltas too). The dataset's ``action`` statistics must then be
+        relative ones: ``lerobot-edit-dataset --operation.type=recompute_stats
+        --operation.relative_action=true --operation.chunk_size=<chunk_size>``. The first action
+        dimensions pair with the first state dimensions (target x, y, z, yaw with TCP x, y, z, yaw).
+    relative_exclude_joints: action names kept absolute (the gripper command is not a state offset).
+    keypoint_camera_position, keypoint_camera_target, keypoint_camera_fovy_deg: a look-at pinhole
+        camera (world frame, as the sim's ``CameraPose``) for *supervised keypoints*, training only:
+        keypoint 0's score map over the patch tokens is trained (cross-entropy) towards the patch the
+        object projects to (``object_position_key``), keypoint 1's towards the TCP's (raw
+        ``observation.state`` x, y, z). A per-patch target teaches the encoder where the cup and the hand
+        are far faster than regressing a world position through the keypoints (measured, docs/minivla.md);
+        the decoder then reads both image positions. The per-episode camera jitter (about 5 px) is
+        inside the target's spread. None: no keypoint supervision.
+    keypoint_target_sigma: spread of the soft target, in patches.
+    keypoint_loss_weight: weight of the two cross-entropies next to the action L1.
     optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
     """
 
@@ -67,6 +90,15 @@ class MiniVLAConfig(PreTrainedConfig):
     dropout: float = 0.1
     object_position_key: str | None = "observation.privileged.object_position"
     object_position_loss_weight: float = 1.0
+    object_position_relative: bool = False
+    use_relative_actions: bool = False
+    relative_exclude_joints: list[str] = field(default_factory=lambda: ["gripper"])
+    action_feature_names: list[str] | None = None  # set by LeRobot's make_policy from the dataset
+    keypoint_camera_position: list[float] | None = None
+    keypoint_camera_target: list[float] | None = None
+    keypoint_camera_fovy_deg: float = 60.0
+    keypoint_target_sigma: float = 0.5
+    keypoint_loss_weight: float = 0.2
 
     # Training preset
     optimizer_lr: float = 3e-4
@@ -100,6 +132,18 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.object_position_key={self.object_position_key!r}: LeRobot passes only observation.* keys to "
                 "forward; expose it with lerobot-ahead-expose-privileged (observation.privileged.object_position)"
+            )
+        if (self.keypoint_camera_position is None) != (self.keypoint_camera_target is None) or any(
+            v is not None and len(v) != 3 for v in (self.keypoint_camera_position, self.keypoint_camera_target)
+        ):
+            raise ValueError(
+                "--policy.keypoint_camera_position and --policy.keypoint_camera_target go together, 3 numbers each "
+                "(world x, y, z of the camera and of the point it looks at)"
+            )
+        if self.keypoint_camera_position is not None and (self.n_keypoints < 2 or self.object_position_key is None):
+            raise ValueError(
+                "supervised keypoints (--policy.keypoint_camera_position) need --policy.n_keypoints >= 2 and "
+                "--policy.object_position_key (keypoint 0 follows the object, keypoint 1 the TCP)"
             )
         if self.object_position_loss_weight < 0:
             raise ValueError(f"--policy.object_position_loss_weight={self.object_position_loss_weight} must be >= 0")

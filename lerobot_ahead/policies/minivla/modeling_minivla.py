@@ -19,6 +19,7 @@ from torch import Tensor, nn
 from lerobot_ahead.backbones.interface import InstructionEmbedding, PatchGrid, check_images
 from lerobot_ahead.backbones.text_encoder import MINILM_DIM, FrozenSentenceEncoder
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
+from lerobot_ahead.policies.minivla.keypoint_targets import PinholeGrid, soft_patch_targets
 from lerobot_ahead.policies.minivla.transformer import Block
 
 IMAGE_MEAN, IMAGE_STD = 0.5, 0.5
@@ -91,6 +92,16 @@ class MiniVLA(nn.Module):
         self.object_head = None
         if config.object_position_key is not None and self.n_keypoints:
             self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
+        # Training-only projection for supervised keypoints (config.keypoint_camera_position); no parameters.
+        self.keypoint_camera = None
+        if config.keypoint_camera_position is not None:
+            self.keypoint_camera = PinholeGrid(
+                config.keypoint_camera_position,
+                config.keypoint_camera_target,
+                config.keypoint_camera_fovy_deg,
+                config.image_size,
+                config.patch_size,
+            )
         self.chunk_size, self.action_dim = config.chunk_size, action_dim
 
     def preprocess_images(self, images: Tensor) -> Tensor:
@@ -106,9 +117,13 @@ class MiniVLA(nn.Module):
             x = block(x)
         return self.encoder_norm(x)
 
+    def keypoint_logits(self, patch_tokens: Tensor) -> Tensor:
+        """The keypoints' scores over the patch tokens (B, N, K), before the softmax over N."""
+        return self.keypoint_score(self.keypoint_norm(patch_tokens))
+
     def keypoints(self, patch_tokens: Tensor) -> Tensor:
         """Spatial-softmax keypoints (B, K, 2): expected (row, col) in [-1, 1] under each learned score."""
-        weights = self.keypoint_score(self.keypoint_norm(patch_tokens)).softmax(dim=1)  # (B, N, K)
+        weights = self.keypoint_logits(patch_tokens).softmax(dim=1)  # (B, N, K)
         return torch.einsum("bnk,nc->bkc", weights, self.grid_coords)
 
     def locate_object(self, patch_tokens: Tensor) -> Tensor:
@@ -150,12 +165,19 @@ class MiniVLAPolicy(PreTrainedPolicy):
     config_class = MiniVLAConfig
     name = "minivla"
 
-    def __init__(self, config: MiniVLAConfig, **kwargs) -> None:
+    def __init__(self, config: MiniVLAConfig, dataset_stats: dict | None = None, **kwargs) -> None:
         super().__init__(config)
         config.validate_features()
         self.config = config
         self.image_key = next(iter(config.image_features))
         self.model = MiniVLA(config, config.robot_state_feature.shape[0], config.action_feature.shape[0])
+        # The raw TCP position for the relative auxiliary target (training only; not saved: lerobot-train passes
+        # the dataset statistics to every policy it builds, resumed or not).
+        self._tcp_mean = self._tcp_std = None
+        state_stats = (dataset_stats or {}).get(OBS_STATE)
+        if (config.object_position_relative or config.keypoint_camera_position) and state_stats is not None:
+            self._tcp_mean = torch.as_tensor(state_stats["mean"], dtype=torch.float32).flatten()[:3]
+            self._tcp_std = torch.as_tensor(state_stats["std"], dtype=torch.float32).flatten()[:3]
         # Kept out of the module registry: never saved, never in the optimizer, moved by _apply below.
         object.__setattr__(self, "text_encoder", FrozenSentenceEncoder())
         self.reset()
@@ -198,6 +220,18 @@ class MiniVLAPolicy(PreTrainedPolicy):
             self._action_queue.extend(chunk.transpose(0, 1))
         return self._action_queue.popleft()
 
+    def _raw_tcp(self, normalized_state: Tensor) -> Tensor:
+        """TCP x, y, z in meters from the mean-std normalized ``observation.state`` (B, S)."""
+        if self._tcp_mean is None:
+            raise ValueError(
+                "minivla: --policy.object_position_relative and supervised keypoints need the dataset's "
+                "observation.state statistics to recover the raw TCP position; build the policy with "
+                "make_policy(cfg, ds_meta=...) as lerobot-train does, or set --policy.object_position_relative=false "
+                "and --policy.keypoint_camera_position=null"
+            )
+        mean, std = self._tcp_mean.to(normalized_state), self._tcp_std.to(normalized_state)
+        return normalized_state[..., :3] * std + mean
+
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Action-chunk L1 (masked at episode ends), plus the auxiliary object-position L1 when the batch has it."""
         patch_tokens = self._patch_tokens(batch)
@@ -212,6 +246,36 @@ class MiniVLAPolicy(PreTrainedPolicy):
         target = batch[key].to(patch_tokens.dtype)
         if target.ndim == 3:  # (B, T, 3) when observation delta indices are set: the current frame is the last
             target = target[:, -1]
-        object_loss = 10.0 * F.l1_loss(self.model.locate_object(patch_tokens), target)  # decimeters
+        tcp = (
+            self._raw_tcp(batch[OBS_STATE])
+            if self.config.object_position_relative or self.model.keypoint_camera
+            else None
+        )
+        offset = target - tcp if self.config.object_position_relative else target
+        object_loss = 10.0 * F.l1_loss(self.model.locate_object(patch_tokens), offset)  # decimeters
         logs["object_l1_dm"] = object_loss.item()
-        return action_loss + self.config.object_position_loss_weight * object_loss, logs
+        loss = action_loss + self.config.object_position_loss_weight * object_loss
+        if self.model.keypoint_camera is not None:
+            keypoint_loss, keypoint_logs = self._keypoint_loss(patch_tokens, target, tcp)
+            logs |= keypoint_logs
+            loss = loss + self.config.keypoint_loss_weight * keypoint_loss
+        return loss, logs
+
+    def _keypoint_loss(self, patch_tokens: Tensor, object_position: Tensor, tcp: Tensor) -> tuple[Tensor, dict]:
+        """Cross-entropy of keypoints 0 (object) and 1 (TCP) against the patches they project to (config)."""
+        log_p = self.model.keypoint_logits(patch_tokens)[..., :2].log_softmax(dim=1)  # (B, N, 2)
+        side = self.model.grid.rows
+        total, logs = patch_tokens.new_zeros(()), {}
+        grid_coords = (self.model.grid_coords + 1) / 2 * (side - 1)  # (N, 2) patch units
+        for k, (name, points) in enumerate((("object", object_position), ("tcp", tcp))):
+            centres = self.model.keypoint_camera(points)
+            inside = ((centres > -0.5) & (centres < side - 0.5)).all(-1)
+            target = soft_patch_targets(centres, side, self.config.keypoint_target_sigma)
+            ce = -(target * log_p[..., k]).sum(-1)
+            ce = (ce * inside).sum() / inside.sum().clamp(min=1)
+            expected = torch.einsum("bn,nc->bc", log_p[..., k].exp(), grid_coords)
+            miss = ((expected - centres).norm(dim=-1) * inside).sum() / inside.sum().clamp(min=1)
+            total = total + ce
+            logs[f"kp_{name}_ce"] = ce.item()
+            logs[f"kp_{name}_err_patches"] = miss.item()
+        return total, logs

@@ -1,10 +1,23 @@
 """Pre/post-processing of `minivla`: LeRobot's default pipeline (state/action mean-std
-normalization, batching, device placement); images are normalized inside the model."""
+normalization, batching, device placement); images are normalized inside the model.
+
+With ``use_relative_actions`` the pipeline also holds LeRobot's relative/absolute action pair, in
+OpenPI's order (as pi0.5's processor does): raw -> relative -> normalize -> model -> unnormalize ->
+absolute. The postprocessor adds back the state the preprocessor last saw, so a policy queried every
+step (``n_action_steps=1``, the paper's closed-loop "Retargeting VLA") always executes absolute targets.
+"""
 
 from typing import Any
 
 import torch
-from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+from lerobot.processor import (
+    AbsoluteActionsProcessorStep,
+    PolicyAction,
+    PolicyProcessorPipeline,
+    RelativeActionsProcessorStep,
+    make_default_policy_processor_steps,
+    make_policy_processor_pipelines,
+)
 
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
 
@@ -16,4 +29,17 @@ def make_minivla_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+    steps = make_default_policy_processor_steps(config, dataset_stats, normalizer_device=config.device)
+    relative = RelativeActionsProcessorStep(
+        enabled=config.use_relative_actions,
+        exclude_joints=list(config.relative_exclude_joints),
+        action_names=config.action_feature_names,
+    )
+    return make_policy_processor_pipelines(
+        input_steps=[steps.rename_observations, steps.add_batch_dim, relative, steps.to_device, steps.normalize],
+        output_steps=[
+            steps.unnormalize,
+            AbsoluteActionsProcessorStep(enabled=config.use_relative_actions, relative_step=relative),
+            steps.to_cpu,
+        ],
+    )
