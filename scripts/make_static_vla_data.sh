@@ -24,4 +24,11 @@ echo "merged dataset: data/static_expert_4scenes"
 # Training-only target for minivla's auxiliary object-localization loss (configs/minivla/train_static.yaml).
 .venv/bin/lerobot-ahead-expose-privileged --dataset.repo_id=local/static_expert_4scenes \
   --dataset.root=data/static_expert_4scenes --output.root=data/static_expert_4scenes_aux --overwrite=true
-echo "training dataset: data/static_expert_4scenes_aux"
+# minivla trains on relative actions (action - state): LeRobot's own tool recomputes the action statistics
+# over every 8-step chunk (policy.chunk_size) in that space; the gripper stays absolute.
+rm -rf data/static_expert_4scenes_rel
+.venv/bin/lerobot-edit-dataset --repo_id=local/static_expert_4scenes_aux --root=data/static_expert_4scenes_aux \
+  --new_repo_id=local/static_expert_4scenes_rel --new_root=data/static_expert_4scenes_rel \
+  --operation.type=recompute_stats --operation.relative_action=true --operation.chunk_size=8 \
+  --operation.relative_exclude_joints="[gripper]"
+echo "training dataset: data/static_expert_4scenes_rel"

@@ -307,3 +307,33 @@ def test_supervised_keypoints_train_the_score_maps_towards_object_and_tcp():
     assert after["kp_object_ce"] < info["kp_object_ce"] - 1.0
     with pytest.raises(ValueError, match="keypoint_camera_target"):
         tiny_config(keypoint_camera_position=[1.0, 0.0, 1.0])
+
+
+def test_reach_weight_is_a_weighted_mean_of_the_per_sample_l1():
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(reach_loss_weight=2.0)).eval()
+    b = batch(seed=8)
+    b[ACTION] = torch.randn(2, 8, 5)
+    _, info = policy.forward(b)
+    error = (policy.predict_action_chunk(b) - b[ACTION]).abs().mean(dim=(1, 2))  # per sample
+    weight = 1.0 + 2.0 * b[ACTION][:, 0, :2].norm(dim=-1)
+    torch.testing.assert_close(info["l1_loss"], ((error * weight).sum() / weight.sum()).item(), rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="reach_loss_weight"):
+        tiny_config(reach_loss_weight=-1.0)
+
+
+def test_decode_from_object_head_keeps_the_splice_identity_and_reads_the_head(tmp_path):
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(decode_from_object_head=True)).eval()
+    policy.save_pretrained(tmp_path)
+    backbone = MiniVLABackbone.from_pretrained(str(tmp_path))
+    b = batch(seed=9)
+    tokens = backbone.encode_patches(backbone.preprocess_images(b[IMAGE]))
+    spliced = backbone.decode_actions(tokens, backbone.encode_instruction(b["task"]), b[OBS_STATE])
+    before = policy.predict_action_chunk(b)
+    assert torch.equal(spliced, before)
+    with torch.no_grad():
+        policy.model.object_head[-1].bias += 0.1  # the located object moves: so does the action
+    assert not torch.allclose(policy.predict_action_chunk(b), before)
+    with pytest.raises(ValueError, match="decode_from_object_head"):
+        tiny_config(decode_from_object_head=True, object_position_key=None)

@@ -57,6 +57,18 @@ class MiniVLAConfig(PreTrainedConfig):
         inside the target's spread. None: no keypoint supervision.
     keypoint_target_sigma: spread of the soft target, in patches.
     keypoint_loss_weight: weight of the two cross-entropies next to the action L1.
+    decode_from_object_head: the auxiliary head's output (the object's position, or its offset from the
+        TCP) is also added to the action through a linear skip, so the decoder gets the localization the
+        head is trained for as one 3-vector (measured: with the head only shaping the encoder, after 800
+        steps its offset was 1.2 cm off while the action at the episode start still missed the cup by
+        12 cm, docs/minivla.md). Still read from the patch tokens only (tokens -> keypoints -> head), so
+        predicted tokens move it. Needs ``object_position_key``.
+    reach_loss_weight: weight each sample's action L1 by ``1 + c * |a_xy|`` with ``a_xy`` its first target
+        x, y as normalized (with relative actions: how far the target is from the hand, in standard
+        deviations). The frames that need a long reach (the arm at home, the cup somewhere on the table)
+        are few (about 7%) and the only ones where the image alone says where to go; an L1 loss gives
+        every frame the same gradient, so without it the decoder learned them last (measured:
+        docs/minivla.md). 0: plain L1.
     optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
     """
 
@@ -99,6 +111,8 @@ class MiniVLAConfig(PreTrainedConfig):
     keypoint_camera_fovy_deg: float = 60.0
     keypoint_target_sigma: float = 0.5
     keypoint_loss_weight: float = 0.2
+    decode_from_object_head: bool = False
+    reach_loss_weight: float = 0.0
 
     # Training preset
     optimizer_lr: float = 3e-4
@@ -145,6 +159,13 @@ class MiniVLAConfig(PreTrainedConfig):
                 "supervised keypoints (--policy.keypoint_camera_position) need --policy.n_keypoints >= 2 and "
                 "--policy.object_position_key (keypoint 0 follows the object, keypoint 1 the TCP)"
             )
+        if self.decode_from_object_head and (self.object_position_key is None or not self.n_keypoints):
+            raise ValueError(
+                "--policy.decode_from_object_head=true needs the object head: set --policy.object_position_key "
+                "and --policy.n_keypoints > 0"
+            )
+        if self.reach_loss_weight < 0:
+            raise ValueError(f"--policy.reach_loss_weight={self.reach_loss_weight} must be >= 0 (0: plain L1)")
         if self.object_position_loss_weight < 0:
             raise ValueError(f"--policy.object_position_loss_weight={self.object_position_loss_weight} must be >= 0")
 

@@ -88,10 +88,15 @@ class MiniVLA(nn.Module):
             self.keypoint_skip = nn.Linear(2 * self.n_keypoints, config.chunk_size * action_dim)
         # Training-only auxiliary head (config.object_position_key): the object's world position from the keypoints.
         # Dense supervision of "where is the object" in the tokens; measured without it: after 1200 steps the reach
-        # ignored the cup's position along the belt (docs/minivla.md). Unused at inference.
+        # ignored the cup's position along the belt (docs/minivla.md). At inference only with decode_from_object_head.
         self.object_head = None
         if config.object_position_key is not None and self.n_keypoints:
             self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
+        # config.decode_from_object_head: the head's object position (or offset from the TCP) also reaches the action
+        # through a linear skip, so what the auxiliary loss teaches is in the action from the first steps.
+        self.object_skip = None
+        if config.decode_from_object_head:
+            self.object_skip = nn.Linear(3, config.chunk_size * action_dim)
         # Training-only projection for supervised keypoints (config.keypoint_camera_position); no parameters.
         self.keypoint_camera = None
         if config.keypoint_camera_position is not None:
@@ -156,6 +161,9 @@ class MiniVLA(nn.Module):
         actions = self.action_head(self.decoder_norm(out))  # (B, K, A)
         if keypoints is not None:
             actions = actions + self.keypoint_skip(keypoints.flatten(1)).view(batch, self.chunk_size, self.action_dim)
+        if self.object_skip is not None:
+            located = self.object_head(keypoints.flatten(1))
+            actions = actions + self.object_skip(located).view(batch, self.chunk_size, self.action_dim)
         return actions
 
 
@@ -238,7 +246,13 @@ class MiniVLAPolicy(PreTrainedPolicy):
         predicted = self._chunk(batch, patch_tokens)  # (B, K, A)
         error = F.l1_loss(predicted, batch[ACTION], reduction="none")
         valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
-        action_loss = (error * valid).sum() / valid.expand_as(error).sum().clamp(min=1)
+        weight = valid.to(error.dtype).expand_as(error)
+        if self.config.reach_loss_weight > 0:
+            # Frames whose target is far from the hand (normalized relative x, y of the chunk's first step) weigh
+            # more: they are the few where only the image says where to go (config.reach_loss_weight).
+            reach = batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
+            weight = weight * (1.0 + self.config.reach_loss_weight * reach)[:, None, None]
+        action_loss = (error * weight).sum() / weight.sum().clamp(min=1e-6)
         logs = {"l1_loss": action_loss.item()}
         key = self.config.object_position_key
         if self.model.object_head is None or key is None or key not in batch:
