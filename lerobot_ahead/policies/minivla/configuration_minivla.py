@@ -68,7 +68,9 @@ class MiniVLAConfig(PreTrainedConfig):
         deviations). The frames that need a long reach (the arm at home, the cup somewhere on the table)
         are few (about 7%) and the only ones where the image alone says where to go; an L1 loss gives
         every frame the same gradient, so without it the decoder learned them last (measured:
-        docs/minivla.md). 0: plain L1.
+        docs/minivla.md). The object head's L1 is weighted the same way (measured: unweighted, after 400
+        steps it located the cup 12 cm off at the episode start while its keypoints were within half a
+        patch). 0: plain L1.
     optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
     """
 

@@ -246,12 +246,10 @@ class MiniVLAPolicy(PreTrainedPolicy):
         predicted = self._chunk(batch, patch_tokens)  # (B, K, A)
         error = F.l1_loss(predicted, batch[ACTION], reduction="none")
         valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
-        weight = valid.to(error.dtype).expand_as(error)
-        if self.config.reach_loss_weight > 0:
-            # Frames whose target is far from the hand (normalized relative x, y of the chunk's first step) weigh
-            # more: they are the few where only the image says where to go (config.reach_loss_weight).
-            reach = batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
-            weight = weight * (1.0 + self.config.reach_loss_weight * reach)[:, None, None]
+        # Frames whose target is far from the hand (normalized relative x, y of the chunk's first step) weigh
+        # more: they are the few where only the image says where to go (config.reach_loss_weight).
+        reach = 1.0 + self.config.reach_loss_weight * batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
+        weight = valid.to(error.dtype).expand_as(error) * reach[:, None, None]
         action_loss = (error * weight).sum() / weight.sum().clamp(min=1e-6)
         logs = {"l1_loss": action_loss.item()}
         key = self.config.object_position_key
@@ -266,7 +264,8 @@ class MiniVLAPolicy(PreTrainedPolicy):
             else None
         )
         offset = target - tcp if self.config.object_position_relative else target
-        object_loss = 10.0 * F.l1_loss(self.model.locate_object(patch_tokens), offset)  # decimeters
+        object_error = F.l1_loss(self.model.locate_object(patch_tokens), offset, reduction="none").mean(-1)  # (B,)
+        object_loss = 10.0 * (object_error * reach).sum() / reach.sum()  # decimeters, reach-weighted as the action
         logs["object_l1_dm"] = object_loss.item()
         loss = action_loss + self.config.object_position_loss_weight * object_loss
         if self.model.keypoint_camera is not None:
