@@ -61,3 +61,26 @@ def test_existing_root_without_resume_is_refused(tmp_path):
     root.mkdir()
     with pytest.raises(FileExistsError, match="--resume=true"):
         record(config(root, 1))
+
+
+def test_dart_noise_moves_the_arm_but_labels_stay_the_experts(tmp_path):
+    """--action_noise_m: the env executes a perturbed target; the dataset keeps the expert's clean action."""
+    clean, noisy = tmp_path / "clean", tmp_path / "noisy"
+    record(config(clean, 1))
+    cfg = config(noisy, 1)
+    cfg.action_noise_m, cfg.keep_failed = 0.03, True  # 3 cm of drift may spoil the grasp: keep the episode anyway
+    record(cfg)
+    a, b = (LeRobotDataset("local/test_sim_record", root=root) for root in (clean, noisy))
+    first_a, first_b = a[0], b[0]
+    np.testing.assert_array_equal(first_a["observation.state"].numpy(), first_b["observation.state"].numpy())
+    np.testing.assert_allclose(first_a["action"].numpy(), first_b["action"].numpy())  # same state, same clean label
+    later = min(a.meta.total_frames, b.meta.total_frames) - 1
+    assert not np.allclose(a[later]["observation.state"].numpy()[:3], b[later]["observation.state"].numpy()[:3])
+    state = json.loads((noisy / STATE_FILE).read_text())
+    assert state["action_noise"] == {"std_m": 0.03, "tau_s": 0.5}
+    resumed = config(noisy, 2, resume=True)  # no noise requested: refused, the recording's noise is named
+    resumed.keep_failed = True
+    with pytest.raises(ValueError, match="execution noise"):
+        record(resumed)
+    with pytest.raises(ValueError, match="action_noise_m"):
+        SimRecordConfig(env=DynConveyorEnvConfig(), dataset=SimDatasetConfig(repo_id="local/x"), action_noise_m=-1.0)

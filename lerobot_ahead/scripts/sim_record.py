@@ -21,6 +21,7 @@ features never reach a policy.
 
 import json
 import logging
+import math
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -65,6 +66,14 @@ class SimRecordConfig:
     keep_failed: keep episodes that did not succeed (default: only successes, as demonstrations).
     max_attempts: stop after this many attempts even if fewer episodes were kept (0: 3x episodes).
     resume: continue an existing recording.
+    action_noise_m: DART (Laskey et al. 2017, "Noise injection for robust imitation learning"): the std
+        (m) of a slowly varying offset added to the x, y, z target the env *executes*, while the
+        dataset keeps the driver's clean action as the label. The expert reads the true state every
+        step, so the demonstrations then show how it recovers from a hand that is off its path, which
+        a policy trained on clean demonstrations never sees (measured for minivla: docs/minivla.md).
+        0: no noise.
+    action_noise_tau_s: correlation time of that offset (an Ornstein-Uhlenbeck process, reseeded per
+        episode from the episode's seed).
     """
 
     env: EnvConfig
@@ -75,6 +84,8 @@ class SimRecordConfig:
     keep_failed: bool = False
     max_attempts: int = 0
     resume: bool = False
+    action_noise_m: float = 0.0
+    action_noise_tau_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.env, DynamicSceneEnvConfig):
@@ -91,6 +102,11 @@ class SimRecordConfig:
             raise ValueError("--dataset.repo_id is required, e.g. --dataset.repo_id=local/dyn_conveyor_expert")
         if self.episodes <= 0:
             raise ValueError(f"--episodes={self.episodes} must be a positive number of episodes")
+        if self.action_noise_m < 0 or self.action_noise_tau_s <= 0:
+            raise ValueError(
+                f"--action_noise_m={self.action_noise_m} must be >= 0 and --action_noise_tau_s="
+                f"{self.action_noise_tau_s} > 0"
+            )
         if self.max_attempts < 0:
             raise ValueError(f"--max_attempts={self.max_attempts} must be >= 0 (0 means 3x --episodes)")
 
@@ -128,6 +144,7 @@ class RecordingState:
         self.path = root / STATE_FILE
         self.env = {k: v for k, v in asdict(cfg.env).items() if k not in ("features", "features_map")}
         self.env["type"] = cfg.env.type
+        self.action_noise = {"std_m": cfg.action_noise_m, "tau_s": cfg.action_noise_tau_s}
         self.next_attempt = 0
         self.kept = 0
 
@@ -143,11 +160,25 @@ class RecordingState:
                 f"--resume with a different env config than the recording's: recorded {saved['env']}, "
                 f"requested {self.env}. Pass the same --env.* flags, or record into a new dataset."
             )
+        recorded_noise = saved.get("action_noise", {"std_m": 0.0, "tau_s": 0.5})
+        if recorded_noise["std_m"] != self.action_noise["std_m"] or (
+            self.action_noise["std_m"] > 0 and recorded_noise["tau_s"] != self.action_noise["tau_s"]
+        ):
+            raise ValueError(
+                f"--resume with other execution noise than the recording's: recorded {recorded_noise}, requested "
+                f"{self.action_noise}. Pass the same --action_noise_m/--action_noise_tau_s, or record a new dataset."
+            )
         self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
 
     def save(self) -> None:
         tmp = self.path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"env": self.env, "next_attempt": self.next_attempt, "kept": self.kept}, indent=2))
+        saved = {
+            "env": self.env,
+            "action_noise": self.action_noise,
+            "next_attempt": self.next_attempt,
+            "kept": self.kept,
+        }
+        tmp.write_text(json.dumps(saved, indent=2))
         tmp.replace(self.path)  # atomic: a crash never leaves a half-written state file
 
 
@@ -182,10 +213,24 @@ def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
     return dataset, state
 
 
-def record_episode(driver: EpisodeDriver, dataset: LeRobotDataset, seed: int, with_flow: bool) -> bool:
-    """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded."""
+def record_episode(
+    driver: EpisodeDriver,
+    dataset: LeRobotDataset,
+    seed: int,
+    with_flow: bool,
+    noise_m: float = 0.0,
+    noise_tau_s: float = 0.5,
+) -> bool:
+    """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded.
+
+    With ``noise_m > 0`` the env executes the action plus an Ornstein-Uhlenbeck offset on x, y, z
+    (stationary std ``noise_m``, correlation time ``noise_tau_s``); the recorded label is the clean action.
+    """
     observation, info = driver.reset(seed)
     env = driver.env
+    rng = np.random.default_rng([seed, 7919])  # the episode's own noise stream: reproducible, resumable
+    keep = math.exp(-env.control_dt / noise_tau_s)
+    offset = rng.normal(0.0, noise_m, 3) if noise_m > 0 else np.zeros(3)
     speed = np.array([info["speed_cm_s"]], np.float32)
     done, success = False, False
     while not done:
@@ -200,7 +245,12 @@ def record_episode(driver: EpisodeDriver, dataset: LeRobotDataset, seed: int, wi
         if with_flow:
             frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
         action = driver.act(observation)
-        observation, _, terminated, truncated, info = driver.step(action)
+        executed = action
+        if noise_m > 0:
+            offset = keep * offset + math.sqrt(1.0 - keep**2) * rng.normal(0.0, noise_m, 3)
+            executed = action.copy()
+            executed[:3] = executed[:3] + offset
+        observation, _, terminated, truncated, info = driver.step(executed)
         success = bool(info["is_success"])
         done = terminated or truncated
         frame[ACTION] = action.astype(np.float32)
@@ -217,7 +267,14 @@ def record(cfg: SimRecordConfig) -> Path:
     progress = tqdm(total=cfg.episodes, initial=state.kept, desc=f"recording {cfg.env.type}", unit="episode")
     try:
         while state.kept < cfg.episodes and state.next_attempt < max_attempts:
-            success = record_episode(driver, dataset, cfg.seed + state.next_attempt, cfg.env.ground_truth_flow)
+            success = record_episode(
+                driver,
+                dataset,
+                cfg.seed + state.next_attempt,
+                cfg.env.ground_truth_flow,
+                cfg.action_noise_m,
+                cfg.action_noise_tau_s,
+            )
             state.next_attempt += 1
             if success or cfg.keep_failed:
                 dataset.save_episode()
