@@ -159,12 +159,8 @@ def test_state_dims_limit_what_the_decoder_reads():
 
 
 def test_object_position_loss_trains_the_encoder_and_is_not_an_input():
-    key = "observation.privileged.object_position"
-    features = {
-        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
-        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
-        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
-    }
+    key = OBJECT_KEY
+    features = features_with_object_target()
     torch.manual_seed(0)
     policy = MiniVLAPolicy(_with_inputs(features))
     assert key not in policy.config.input_features  # a training target, never a model input
@@ -184,6 +180,18 @@ def test_object_position_loss_trains_the_encoder_and_is_not_an_input():
         tiny_config(object_position_key="privileged.object_position")
 
 
+OBJECT_KEY = "observation.privileged.object_position"
+
+
+def features_with_object_target() -> dict:
+    """The policy inputs plus the training-only object position (as the exposed dataset has them)."""
+    return {
+        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
+        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
+        OBJECT_KEY: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
+    }
+
+
 def _with_inputs(features: dict) -> MiniVLAConfig:
     config = tiny_config()
     config.input_features = dict(features)
@@ -191,12 +199,8 @@ def _with_inputs(features: dict) -> MiniVLAConfig:
 
 
 def test_relative_object_target_is_the_offset_from_the_raw_tcp():
-    key = "observation.privileged.object_position"
-    features = {
-        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
-        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
-        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
-    }
+    key = OBJECT_KEY
+    features = features_with_object_target()
     config = _with_inputs(features)
     config.object_position_relative = True
     b = batch(seed=6)
@@ -275,12 +279,8 @@ def test_supervised_keypoints_train_the_score_maps_towards_object_and_tcp():
     target = soft_patch_targets(torch.tensor([[3.0, 9.0], [0.2, 13.4]]), 14, 0.5)
     torch.testing.assert_close(target.sum(-1), torch.ones(2))
     assert target.argmax(-1).tolist() == [3 * 14 + 9, 0 * 14 + 13]
-    key = "observation.privileged.object_position"
-    features = {
-        IMAGE: PolicyFeature(type=FeatureType.VISUAL, shape=(3, 224, 224)),
-        OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(12,)),
-        key: PolicyFeature(type=FeatureType.STATE, shape=(3,)),
-    }
+    key = OBJECT_KEY
+    features = features_with_object_target()
     config = _with_inputs(features)
     for name, value in CELL_CAMERA.items():
         setattr(config, name, value)

@@ -15,18 +15,17 @@ from typing import Any
 import torch
 from lerobot.configs.types import FeatureType
 from lerobot.processor import (
-    AbsoluteActionsProcessorStep,
     NormalizerProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
     RelativeActionsProcessorStep,
     make_default_policy_processor_steps,
-    make_policy_processor_pipelines,
 )
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_ahead.backbones.interface import BackboneError
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.processor_pipelines import pipelines_with_relative_actions
 
 
 def _backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
@@ -42,9 +41,8 @@ def _backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
     return pipeline
 
 
-def backbone_statistics(config: AheadConfig) -> dict[str, dict[str, torch.Tensor]]:
+def backbone_statistics(config: AheadConfig, pipeline: PolicyProcessorPipeline) -> dict[str, dict[str, torch.Tensor]]:
     """``observation.state`` and ``action`` statistics of the frozen VLA (from its saved preprocessor)."""
-    pipeline = _backbone_preprocessor(config)
     for step in pipeline.steps:
         if isinstance(step, NormalizerProcessorStep):
             stats = {k: v for k, v in step.stats.items() if k in (OBS_STATE, ACTION)}
@@ -62,36 +60,24 @@ def make_ahead_pre_post_processors(
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
     del dataset_stats  # the frozen VLA's statistics, never the world-model dataset's (module docstring)
-    stats = backbone_statistics(config)
+    backbone = _backbone_preprocessor(config)  # read once: statistics and relative-action settings
+    stats = backbone_statistics(config, backbone)
     for key, feature in config.input_features.items():
         if feature.type is FeatureType.STATE and key != OBS_STATE:
             stats.pop(key, None)  # tokens and motion stay raw
     steps = make_default_policy_processor_steps(config, stats, normalizer_device=config.device)
-    backbone_relative = backbone_relative_actions(config)
+    backbone_relative = backbone_relative_actions(backbone)
     relative = None
     if backbone_relative is not None:
         # Disabled: it only remembers the state it saw (AHEAD's training batches hold no action chunk for the VLA;
         # its losses are in token space), and the absolute step adds that state to the decoded relative action.
         relative = RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))
-    return make_policy_processor_pipelines(
-        input_steps=[
-            steps.rename_observations,
-            steps.add_batch_dim,
-            *([relative] if relative else []),
-            steps.to_device,
-            steps.normalize,
-        ],
-        output_steps=[
-            steps.unnormalize,
-            *([AbsoluteActionsProcessorStep(enabled=True, relative_step=relative)] if relative else []),
-            steps.to_cpu,
-        ],
-    )
+    return pipelines_with_relative_actions(steps, relative, absolute=True)
 
 
-def backbone_relative_actions(config: AheadConfig) -> RelativeActionsProcessorStep | None:
-    """The frozen VLA's enabled relative-action step (None: it predicts absolute actions)."""
-    for step in _backbone_preprocessor(config).steps:
+def backbone_relative_actions(pipeline: PolicyProcessorPipeline) -> RelativeActionsProcessorStep | None:
+    """The frozen VLA's enabled relative-action step in its preprocessor (None: it predicts absolute actions)."""
+    for step in pipeline.steps:
         if isinstance(step, RelativeActionsProcessorStep) and step.enabled:
             return step
     return None

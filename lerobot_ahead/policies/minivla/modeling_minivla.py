@@ -258,11 +258,8 @@ class MiniVLAPolicy(PreTrainedPolicy):
         target = batch[key].to(patch_tokens.dtype)
         if target.ndim == 3:  # (B, T, 3) when observation delta indices are set: the current frame is the last
             target = target[:, -1]
-        tcp = (
-            self._raw_tcp(batch[OBS_STATE])
-            if self.config.object_position_relative or self.model.keypoint_camera
-            else None
-        )
+        needs_tcp = self.config.object_position_relative or self.model.keypoint_camera is not None
+        tcp = self._raw_tcp(batch[OBS_STATE]) if needs_tcp else None
         offset = target - tcp if self.config.object_position_relative else target
         object_error = F.l1_loss(self.model.locate_object(patch_tokens), offset, reduction="none").mean(-1)  # (B,)
         object_loss = 10.0 * (object_error * reach).sum() / reach.sum()  # decimeters, reach-weighted as the action

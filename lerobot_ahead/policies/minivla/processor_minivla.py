@@ -11,15 +11,14 @@ from typing import Any
 
 import torch
 from lerobot.processor import (
-    AbsoluteActionsProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
     RelativeActionsProcessorStep,
     make_default_policy_processor_steps,
-    make_policy_processor_pipelines,
 )
 
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
+from lerobot_ahead.policies.processor_pipelines import pipelines_with_relative_actions
 
 
 def make_minivla_pre_post_processors(
@@ -35,11 +34,4 @@ def make_minivla_pre_post_processors(
         exclude_joints=list(config.relative_exclude_joints),
         action_names=config.action_feature_names,
     )
-    return make_policy_processor_pipelines(
-        input_steps=[steps.rename_observations, steps.add_batch_dim, relative, steps.to_device, steps.normalize],
-        output_steps=[
-            steps.unnormalize,
-            AbsoluteActionsProcessorStep(enabled=config.use_relative_actions, relative_step=relative),
-            steps.to_cpu,
-        ],
-    )
+    return pipelines_with_relative_actions(steps, relative, absolute=config.use_relative_actions)

@@ -1,0 +1,90 @@
+"""Probe of `minivla`'s localization: object head, supervised keypoints, and what the keypoints carry.
+
+On recorded frames (every ``--every``-th training episode, frames 0 and 2 as "early" plus one random
+later frame), prints the object head's error on the cup-to-TCP offset (x, y), the keypoints' distance to
+the cup's and the TCP's projections (patches; needs ``keypoint_camera_*``), and the test error of a
+quadratic ridge regression fit on the keypoints (4 of 5 frames fit, the fifth tested): how well the
+keypoints alone locate the cup relative to the hand, whatever the head learned (docs/minivla.md).
+
+    python benchmarks/minivla_object_head.py --policy.path CKPT \
+        --dataset.repo_id local/static_expert_4scenes_rel --dataset.root data/static_expert_4scenes_rel
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def probe(args: argparse.Namespace) -> dict:
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+
+    torch.set_num_threads(1)
+    config = PreTrainedConfig.from_pretrained(args.policy_path)
+    policy = MiniVLAPolicy.from_pretrained(args.policy_path, config=config).eval()
+    if policy.model.object_head is None:
+        raise SystemExit(f"minivla_object_head: {args.policy_path} has no object head")
+    preprocess, _ = make_pre_post_processors(config, pretrained_path=args.policy_path)
+    dataset = LeRobotDataset(args.dataset_repo_id, root=args.dataset_root)
+    starts = dataset.meta.episodes["dataset_from_index"]
+    rng = np.random.default_rng(0)
+    keypoints, offsets, head, early, kp_err = [], [], [], [], []
+    for episode in range(0, dataset.meta.total_episodes, args.every):
+        for frame in (0, 2, int(rng.integers(10, 100))):
+            item = dataset[int(starts[episode]) + frame]
+            batch = {k: v.unsqueeze(0) if isinstance(v, torch.Tensor) else [v] for k, v in item.items()}
+            batch.pop("action", None)
+            with torch.no_grad():
+                tokens = policy._patch_tokens(preprocess(batch))
+                points = policy.model.keypoints(tokens)[0]
+                head.append(policy.model.locate_object(tokens)[0].numpy())
+            cup, tcp = item["observation.privileged.object_position"].numpy(), item["observation.state"][:3].numpy()
+            if policy.model.keypoint_camera is not None:
+                grid = policy.model.keypoint_camera(torch.tensor(np.stack([cup, tcp]))).numpy()
+                in_patches = (points[:2].numpy() + 1) / 2 * (policy.model.grid.rows - 1)
+                kp_err.append(np.linalg.norm(in_patches - grid, axis=1))
+            keypoints.append(points.flatten().numpy())
+            offsets.append(cup - tcp)
+            early.append(frame < 10)
+    x, y, head, early = map(np.array, (keypoints, offsets, head, early))
+    test = np.arange(len(x)) % 5 == 0
+    features = np.concatenate([x, (x[:, :, None] * x[:, None, :]).reshape(len(x), -1), np.ones((len(x), 1))], 1)
+    fit = features[~test]
+    ridge = features @ np.linalg.solve(fit.T @ fit + 1e-3 * np.eye(fit.shape[1]), fit.T @ y[~test])
+
+    def err(pred: np.ndarray, rows: np.ndarray) -> list[float]:
+        return [round(float(v), 4) for v in np.abs(pred - y)[rows][:, :2].mean(0)]
+
+    result = {
+        "policy_path": args.policy_path,
+        "frames": len(x),
+        "head_offset_error_xy_m": {"early": err(head, early & test), "rest": err(head, ~early & test)},
+        "ridge_on_keypoints_error_xy_m": {"early": err(ridge, early & test), "rest": err(ridge, ~early & test)},
+    }
+    if kp_err:
+        result["keypoint_error_patches_object_tcp"] = [round(float(v), 3) for v in np.array(kp_err)[early].mean(0)]
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy.path", dest="policy_path", required=True)
+    parser.add_argument("--dataset.repo_id", dest="dataset_repo_id", required=True)
+    parser.add_argument("--dataset.root", dest="dataset_root", default=None)
+    parser.add_argument("--every", type=int, default=4, help="probe every k-th episode")
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    result = probe(args)
+    print(json.dumps(result, indent=1))
+    if args.out is not None:
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
