@@ -1,7 +1,8 @@
 """Scripted-expert success per scene, regime and speed (issue target: >= 95% in every cell).
 
     .venv/bin/python benchmarks/expert_success.py [--episodes 100] [--workers 2] \\
-        [--out docs/benchmarks/expert_success.json] [--only dyn_conveyor]
+        [--out docs/benchmarks/expert_success.json] [--only dyn_conveyor] [--speeds 0]
+        [--action_noise_m 0.01 --action_noise_tau_s 0.5]
 
 Cells: every scene x every regime it has x a speed grid over its range (the static scene at 0 with the
 constant regime, the nominal range in 5 cm/s steps, the conveyor's sweep to 40 cm/s), default 158 ms
@@ -9,6 +10,11 @@ latency. Episode ``i`` of a cell uses
 env seed ``SEED_BASE + i``; these seeds are used for this measurement only. Reports the success rate
 with its binomial standard error. Resumable: cells already in the JSON are skipped (``--fresh`` to
 redo). Runs cells in parallel processes.
+
+``--action_noise_m`` measures the expert under the DART execution noise that
+``lerobot-ahead-sim-record --action_noise_m`` records with (same offset stream per seed, same fade
+near the grasp: ``lerobot_ahead/scripts/execution_noise.py``): which noise level still leaves enough
+successful demonstrations.
 """
 
 import argparse
@@ -36,20 +42,25 @@ def speed_grid(env_type: str) -> list[float]:
     return [0.0, *speeds]
 
 
-def run_cell(env_type: str, regime: str, speed: float, episodes: int) -> dict:
+def run_cell(
+    env_type: str, regime: str, speed: float, episodes: int, noise_m: float = 0.0, noise_tau_s: float = 0.5
+) -> dict:
     from lerobot.envs.configs import EnvConfig
 
     import lerobot_ahead  # noqa: F401
     from lerobot_ahead.scripts.drivers import ExpertDriver
+    from lerobot_ahead.scripts.execution_noise import ExecutionNoise
 
     cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
     driver = ExpertDriver(cfg)
     start, successes, steps = time.perf_counter(), 0, 0
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
+        noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
-            observation, _, terminated, truncated, info = driver.step(driver.act(observation))
+            action = noise.perturb(driver.act(observation), driver.execution_noise_scale())
+            observation, _, terminated, truncated, info = driver.step(action)
             done, steps = terminated or truncated, steps + 1
         successes += bool(info["is_success"])
     driver.close()
@@ -63,6 +74,8 @@ def run_cell(env_type: str, regime: str, speed: float, episodes: int) -> dict:
         "pc_success": 100 * rate,
         "stderr": 100 * math.sqrt(rate * (1 - rate) / episodes),
         "latency_ms": cfg.latency_ms,
+        "action_noise_m": noise_m,
+        "action_noise_tau_s": noise_tau_s,
         "steps": steps,
         "wall_s": time.perf_counter() - start,
     }
@@ -88,7 +101,8 @@ def render_markdown(json_path: Path, md_path: Path) -> None:
 
 
 def cell_key(row: dict) -> str:
-    return f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}"
+    noise = row.get("action_noise_m", 0.0)
+    return f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}" + (f"|noise{noise:g}" if noise else "")
 
 
 def main() -> None:
@@ -97,6 +111,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="docs/benchmarks/expert_success.json")
     parser.add_argument("--only", nargs="*", default=None, help="env types to run (default: all)")
+    parser.add_argument("--speeds", type=float, nargs="*", default=None, help="speeds to run (default: the grid)")
+    parser.add_argument("--action_noise_m", type=float, default=0.0, help="DART execution noise std (m)")
+    parser.add_argument("--action_noise_tau_s", type=float, default=0.5)
     parser.add_argument("--fresh", action="store_true")
     parser.add_argument("--markdown", default=None, help="only render the JSON's table into this markdown file")
     args = parser.parse_args()
@@ -114,23 +131,26 @@ def main() -> None:
         if not args.only or e in args.only
         for r in scene.spec.regimes
         for s in speed_grid(e)
-        if s > 0 or r.value == "constant"
+        if (s > 0 or r.value == "constant") and (args.speeds is None or s in args.speeds)
     ]
-    todo = [
-        c
-        for c in cells
-        if f"{c[0]}|{c[1]}|{c[2]:g}" not in done or done[f"{c[0]}|{c[1]}|{c[2]:g}"]["episodes"] != args.episodes
-    ]
+
+    def key(cell: tuple[str, str, float]) -> str:
+        return cell_key(
+            {"env": cell[0], "regime": cell[1], "speed_cm_s": cell[2], "action_noise_m": args.action_noise_m}
+        )
+
+    todo = [c for c in cells if key(c) not in done or done[key(c)]["episodes"] != args.episodes]
     print(f"{len(cells)} cells, {len(todo)} to run, {args.episodes} episodes each")
     out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(run_cell, *c, args.episodes) for c in todo]
+        futures = [pool.submit(run_cell, *c, args.episodes, args.action_noise_m, args.action_noise_tau_s) for c in todo]
         for future in as_completed(futures):
             row = future.result()
             done[cell_key(row)] = row
             print(
                 f"{row['env']:<17} {row['regime']:<11} {row['speed_cm_s']:>5g} cm/s  "
-                f"{row['pc_success']:5.1f} ± {row['stderr']:.1f}%  ({row['wall_s']:.0f} s)",
+                f"noise {row['action_noise_m']:g} m  {row['pc_success']:5.1f} ± {row['stderr']:.1f}%  "
+                f"({row['wall_s']:.0f} s)",
                 flush=True,
             )
             meta = {"command": "python benchmarks/expert_success.py", "seed_base": SEED_BASE}

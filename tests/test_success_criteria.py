@@ -81,3 +81,31 @@ def test_blocking_the_ball_slows_it_and_succeeds():
     speed_now = float(np.linalg.norm(ball_velocity))
     assert speed_now < tracker.drop_ratio * tracker.speed_before_contact
     env.close()
+
+
+def test_resting_ball_pinned_from_above_succeeds_and_a_kicked_one_fails():
+    """Static variant: the ball must stay within 1 cm of where the hand first touched it for 0.5 s."""
+    env = make(DynRollingBallEnvConfig(speed_cm_s=0.0))
+    env.reset(seed=500005)  # the old speed threshold failed this seed on contact jitter (moved 3 mm)
+    scene_env = env.unwrapped
+    expert = make_expert(scene_env)
+    expert.reset(scene_env)
+    for _ in range(300):
+        _, _, terminated, truncated, info = env.step(expert.act(scene_env))
+        if terminated or truncated:
+            break
+    tracker = scene_env.success_tracker
+    assert info["is_success"] and tracker.contact_time_s is not None
+    moved = np.linalg.norm(scene_env.data.xpos[tracker.ball_body] - tracker.position_at_contact)
+    assert moved <= tracker.static_max_displacement_m
+
+    env.reset(seed=500005)  # now sweep the low, open hand through the ball from the side
+    ball = scene_env.privileged_state().object_position
+    yaw = scene_env.privileged_state().tcp_yaw
+    for step in range(300):
+        y = ball[1] - 0.15 + 0.01 * step  # 30 cm/s sideways at the ball's centre height
+        _, _, terminated, truncated, info = env.step(np.array([ball[0], y, ball[2], yaw, 1.0], np.float32))
+        if terminated or truncated:
+            break
+    assert scene_env.success_tracker.contact_time_s is not None and not info["is_success"]
+    env.close()

@@ -135,13 +135,17 @@ class StopBallSuccess:
 
     The static variant (``--env.speed_cm_s=0``, used to train and check the frozen VLA; the paper is
     silent on it): a resting ball cannot slow down, so there the gripper must reach the ball and keep
-    it in place: after first contact its speed stays below ``static_max_speed`` for ``static_hold_s``.
+    it in place: for ``static_hold_s`` after first contact the ball stays within
+    ``static_max_displacement_m`` of where it was touched. Displacement, not speed: a ball pinned
+    under the palm reads 2-8 cm/s in ``qvel`` (it spins and jitters in the pressed contact) while it
+    travels 2-6 mm in 0.5 s (measured on seeds 500005..500011); a ball knocked away leaves the
+    centimetre at once.
     """
 
     window_s = 1.0
     drop_ratio = 0.5
     static_speed = 0.02  # m/s: below this just before contact, the ball counts as resting
-    static_max_speed = 0.05
+    static_max_displacement_m = 0.01
     static_hold_s = 0.5
 
     def __init__(self, model: mujoco.MjModel, ball_body: int, ball_dof_adr: int) -> None:
@@ -152,6 +156,7 @@ class StopBallSuccess:
         self.is_gripper_body[[model.body(HAND_BODY).id] + [model.body(n).id for n in FINGER_BODIES]] = True
         self.contact_time_s: float | None = None
         self.speed_before_contact = 0.0
+        self.position_at_contact = np.zeros(3)
         self._last_speed = 0.0
         self.succeeded = False
         self.failed = False
@@ -164,6 +169,7 @@ class StopBallSuccess:
         ):
             self.contact_time_s = time_s
             self.speed_before_contact = self._last_speed
+            self.position_at_contact = data.xpos[self.ball_body].copy()
 
     def update(self, data: mujoco.MjData, time_s: float, dt: float) -> bool:
         """Per control step, after physics; returns whether the episode has succeeded."""
@@ -172,7 +178,8 @@ class StopBallSuccess:
         if self.contact_time_s is not None and not (self.succeeded or self.failed):
             since_contact = time_s - self.contact_time_s
             if self.speed_before_contact < self.static_speed:  # static variant
-                self.failed = ball_speed > self.static_max_speed
+                moved = float(np.linalg.norm(data.xpos[self.ball_body] - self.position_at_contact))
+                self.failed = moved > self.static_max_displacement_m
                 self.succeeded = not self.failed and since_contact >= self.static_hold_s
             elif ball_speed < self.drop_ratio * self.speed_before_contact:
                 self.succeeded = True

@@ -46,6 +46,7 @@ TOUCH_SPEED_M_S = 0.02  # the last SLOW_LAST_M before the palm touches
 SLOW_LAST_M = 0.015
 PALM_ABOVE_FINGERTIPS_M = 0.0434  # Franka Hand: palm face to the TCP between the fingertips
 PALM_PRESS_M = 0.006  # commanded; the arm stops a few mm above a low target
+NOISE_FADE_M = 0.05  # DART noise fades to 0 over 5 cm of the descent
 
 
 class BallBlockExpert:
@@ -110,6 +111,19 @@ class BallBlockExpert:
             rate = TOUCH_SPEED_M_S if near else LOWER_SPEED_M_S
             self._z_command = max(self._z_command - rate * env.control_dt, press_z)
         return self._command(ball[:2], self._z_command, 0.0)
+
+    def execution_noise_scale(self, env: DynamicSceneEnv) -> float:
+        """Share of a recording's DART noise to execute now: fading linearly to 0 over the last
+        NOISE_FADE_M above the hover height over a resting ball (a ball the fingers touch rolls away:
+        measured, 0 of 12 static episodes succeed with 1 cm of noise down to the ball), above the
+        block height for a rolling one, so the hand still ends where the expert puts it."""
+        state = env.privileged_state()
+        if self._static:
+            floor = state.object_position[2] + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
+        else:
+            assert self.block_point is not None, "call reset(env) first"
+            floor = self._board_z(self.block_point) + FINGERTIPS_ABOVE_BOARD_M
+        return float(np.clip((state.tcp_position[2] - floor) / NOISE_FADE_M, 0.0, 1.0))
 
     def _command(self, xy: np.ndarray, z: float, gripper: float) -> np.ndarray:
         return np.array([xy[0], xy[1], z, self._yaw, gripper], dtype=np.float32)

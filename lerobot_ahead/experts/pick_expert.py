@@ -71,6 +71,7 @@ LIFT_SPEED_M_S = 0.3  # a gentle rise: the arm keeps up with the cup's speed whi
 LIFT_FOLLOW_S = 0.35  # keep the cup's speed this long after the lift starts ...
 LIFT_STOP_S = 0.6  # ... then brake to rest over this long (an abrupt stop makes the cup slip)
 REGRASP_DROP_S = 0.25  # a lifted cup out of the fingers this long counts as dropped
+NOISE_FADE_M = 0.05  # DART noise fades to 0 over this height above the grasp (hover is 5.8 cm above it)
 # Reach box of the Panda at grasp heights (base at the origin): radial distance and x range.
 REACH_RADIUS_M = 0.76
 REACH_X_M = (0.28, 0.8)
@@ -278,6 +279,17 @@ class PickExpert:
         xy = clamp_to_reach(self._lift_xy + self._path_length(tau) * self._direction(state))
         z = grasp_z + min(LIFT_SPEED_M_S * (now - self._phase_start_s), LIFT_M)
         return self._command(xy, z, gripper=1.0)
+
+    def execution_noise_scale(self, env: DynamicSceneEnv) -> float:
+        """Share of a recording's DART noise to execute now (``lerobot_ahead.scripts.execution_noise``):
+        1 from NOISE_FADE_M above grasp height up, fading linearly to 0 at grasp height, 0 while
+        closing and lifting. The demonstrations then show recoveries from a hand that is off the cup,
+        high or low, and the final few millimetres (CLOSE_XY_M) are still reached."""
+        if self.phase in (Phase.CLOSE, Phase.LIFT):
+            return 0.0
+        state = env.privileged_state()
+        grasp_z = env.predict_object_position(state.time_s)[2] + GRASP_ABOVE_CUP_CENTRE_M
+        return float(np.clip((state.tcp_position[2] - grasp_z) / NOISE_FADE_M, 0.0, 1.0))
 
     def _start_lift(self, env: DynamicSceneEnv, state: PrivilegedState, target_xy: np.ndarray) -> None:
         self._set_phase(Phase.LIFT, state.time_s)

@@ -42,6 +42,10 @@ class EpisodeDriver:
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict[str, Any]]:
         return self.gym_env.step(action)
 
+    def execution_noise_scale(self) -> float:
+        """How much of a recording's execution noise (DART) to apply now: all of it by default."""
+        return 1.0
+
     def close(self) -> None:
         self.gym_env.close()
 
@@ -55,6 +59,10 @@ class ExpertDriver(EpisodeDriver):
 
     def act(self, observation: dict) -> np.ndarray:
         return self.expert.act(self.env)
+
+    def execution_noise_scale(self) -> float:
+        """The expert's own fade: full noise while reaching, none for the final grasp."""
+        return self.expert.execution_noise_scale(self.env)
 
 
 class PolicyDriver(EpisodeDriver):

@@ -21,7 +21,6 @@ features never reach a policy.
 
 import json
 import logging
-import math
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -38,6 +37,7 @@ from tqdm import tqdm
 
 from lerobot_ahead.envs.configs import CAMERA_KEY, DynamicSceneEnvConfig
 from lerobot_ahead.scripts.drivers import EpisodeDriver, make_driver
+from lerobot_ahead.scripts.execution_noise import ExecutionNoise
 
 STATE_FILE = "meta/lerobot_ahead_recording.json"
 CARD_TEMPLATE = Path(__file__).resolve().parents[2] / "datasets_cards" / "sim_expert.md"
@@ -71,7 +71,8 @@ class SimRecordConfig:
         dataset keeps the driver's clean action as the label. The expert reads the true state every
         step, so the demonstrations then show how it recovers from a hand that is off its path, which
         a policy trained on clean demonstrations never sees (measured for minivla: docs/minivla.md).
-        0: no noise.
+        The offset fades out as the hand reaches grasp height and is off while closing and lifting,
+        so the grasp itself is executed cleanly. 0: no noise.
     action_noise_tau_s: correlation time of that offset (an Ornstein-Uhlenbeck process, reseeded per
         episode from the episode's seed).
     """
@@ -224,13 +225,12 @@ def record_episode(
     """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded.
 
     With ``noise_m > 0`` the env executes the action plus an Ornstein-Uhlenbeck offset on x, y, z
-    (stationary std ``noise_m``, correlation time ``noise_tau_s``); the recorded label is the clean action.
+    (stationary std ``noise_m``, correlation time ``noise_tau_s``, faded by the driver near the grasp:
+    :mod:`lerobot_ahead.scripts.execution_noise`); the recorded label is the clean action.
     """
     observation, info = driver.reset(seed)
     env = driver.env
-    rng = np.random.default_rng([seed, 7919])  # the episode's own noise stream: reproducible, resumable
-    keep = math.exp(-env.control_dt / noise_tau_s)
-    offset = rng.normal(0.0, noise_m, 3) if noise_m > 0 else np.zeros(3)
+    noise = ExecutionNoise(noise_m, noise_tau_s, env.control_dt, seed)  # reproducible, resumable
     speed = np.array([info["speed_cm_s"]], np.float32)
     done, success = False, False
     while not done:
@@ -245,11 +245,7 @@ def record_episode(
         if with_flow:
             frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
         action = driver.act(observation)
-        executed = action
-        if noise_m > 0:
-            offset = keep * offset + math.sqrt(1.0 - keep**2) * rng.normal(0.0, noise_m, 3)
-            executed = action.copy()
-            executed[:3] = executed[:3] + offset
+        executed = noise.perturb(action, driver.execution_noise_scale())
         observation, _, terminated, truncated, info = driver.step(executed)
         success = bool(info["is_success"])
         done = terminated or truncated
