@@ -154,3 +154,20 @@ def test_nan_action_is_refused_with_a_clear_message():
 def test_bad_config_fails_at_config_time_naming_the_field(cfg_cls, overrides, message):
     with pytest.raises(ValueError, match=message):
         cfg_cls(**overrides)
+
+
+def test_initial_pose_jitter_moves_the_start_hand_but_not_the_scene():
+    """--env.initial_pose_jitter_rad: a seeded start pose around the ready pose; the scene is the same."""
+    home, jittered, again = (
+        make(DynConveyorEnvConfig, speed_cm_s=0.0, initial_pose_jitter_rad=j) for j in (0.0, 0.3, 0.3)
+    )
+    starts = []
+    for env in (home, jittered, again):
+        env.reset(seed=7)
+        starts.append(env.unwrapped.privileged_state())
+        env.close()
+    np.testing.assert_array_equal(starts[0].object_position, starts[1].object_position)
+    assert np.linalg.norm(starts[1].tcp_position - starts[0].tcp_position) > 0.01
+    np.testing.assert_array_equal(starts[1].tcp_position, starts[2].tcp_position)
+    with pytest.raises(ValueError, match="initial_pose_jitter_rad"):
+        DynConveyorEnvConfig(initial_pose_jitter_rad=1.0)

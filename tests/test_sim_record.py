@@ -84,3 +84,24 @@ def test_dart_noise_moves_the_arm_but_labels_stay_the_experts(tmp_path):
         record(resumed)
     with pytest.raises(ValueError, match="action_noise_m"):
         SimRecordConfig(env=DynConveyorEnvConfig(), dataset=SimDatasetConfig(repo_id="local/x"), action_noise_m=-1.0)
+
+
+def test_resume_reads_env_fields_added_later_as_their_defaults(tmp_path):
+    """A recording whose state file predates an env field (initial_pose_jitter_rad) still resumes."""
+    from lerobot_ahead.scripts.sim_record import RecordingState
+
+    (tmp_path / "meta").mkdir()
+    cfg = SimRecordConfig(env=DynConveyorEnvConfig(speed_cm_s=0.0), dataset=SimDatasetConfig(repo_id="local/x"))
+    state = RecordingState(tmp_path, cfg)
+    state.kept = state.next_attempt = 3
+    state.save()
+    saved = json.loads((tmp_path / STATE_FILE).read_text())
+    del saved["env"]["initial_pose_jitter_rad"]
+    (tmp_path / STATE_FILE).write_text(json.dumps(saved))
+    resumed = RecordingState(tmp_path, cfg)
+    resumed.load()
+    assert resumed.kept == 3
+    jittered_env = DynConveyorEnvConfig(speed_cm_s=0.0, initial_pose_jitter_rad=0.2)
+    jittered = SimRecordConfig(env=jittered_env, dataset=SimDatasetConfig(repo_id="local/x"))
+    with pytest.raises(ValueError, match="different env config"):
+        RecordingState(tmp_path, jittered).load()

@@ -50,6 +50,9 @@ class DynamicSceneEnvConfig(EnvConfig):
         episode_length: control steps before truncation; ``None`` uses the scene's default.
         image_size: side of the square camera image (the VLA's 224).
         ground_truth_flow: also compute the privileged true optical flow (recording only).
+        initial_pose_jitter_rad: a uniform offset of up to this much on each arm joint at reset (0: the
+            ready pose every episode). For demonstrations whose first reach starts from varied hand
+            positions; evaluation keeps 0.
     """
 
     fps: int = 30
@@ -60,6 +63,7 @@ class DynamicSceneEnvConfig(EnvConfig):
     image_size: int = 224
     render_mode: str = "rgb_array"
     ground_truth_flow: bool = False
+    initial_pose_jitter_rad: float = 0.0
     features: dict[str, PolicyFeature] = field(default_factory=lambda: _default_features(224))
     features_map: dict[str, str] = field(
         default_factory=lambda: {
@@ -89,6 +93,11 @@ class DynamicSceneEnvConfig(EnvConfig):
             raise ValueError(f"--env.image_size={self.image_size} must be a multiple of 16 (the VLA's patch size)")
         if self.episode_length is not None and self.episode_length <= 0:
             raise ValueError(f"--env.episode_length={self.episode_length} must be a positive number of steps")
+        if not 0.0 <= self.initial_pose_jitter_rad <= 0.5:
+            raise ValueError(
+                f"--env.initial_pose_jitter_rad={self.initial_pose_jitter_rad} must be in [0, 0.5] rad "
+                "(larger offsets leave the workspace or reach joint limits)"
+            )
         self.features = _default_features(self.image_size)
 
     def scene_spec_for_type(self) -> SceneSpec:
@@ -108,6 +117,7 @@ class DynamicSceneEnvConfig(EnvConfig):
             "image_size": self.image_size,
             "render_mode": self.render_mode,
             "ground_truth_flow": self.ground_truth_flow,
+            "initial_pose_jitter_rad": self.initial_pose_jitter_rad,
             "max_episode_steps": self.episode_length or spec.episode_length,
         }
 

@@ -76,8 +76,10 @@ class DynamicSceneEnv(gym.Env):
         image_size: int = 224,
         render_mode: str = "rgb_array",
         ground_truth_flow: bool = False,
+        initial_pose_jitter_rad: float = 0.0,
     ) -> None:
         self.scene = scene
+        self.initial_pose_jitter_rad = initial_pose_jitter_rad
         self.spec_scene = scene.spec
         self.regime = Regime(regime)
         self.speed_cm_s = speed_cm_s
@@ -131,14 +133,15 @@ class DynamicSceneEnv(gym.Env):
         lo, hi = self.spec_scene.nominal_speed_cm_s
         speed_cm_s = float(rng.uniform(lo, hi)) if self.speed_cm_s is None else float(self.speed_cm_s)
         self.episode_params = self.scene.sample_episode(rng, speed_cm_s / 100.0, self.regime)
-        self.data.qpos[self._arm_qpos] = PANDA_HOME_Q
+        start_q = self._initial_arm_pose(rng)
+        self.data.qpos[self._arm_qpos] = start_q
         self.data.qpos[self._finger_qpos] = self.gripper.limits.gripper_width_max_m / 2
         self.scene.reset(self.model, self.data, self.episode_params)
-        self.data.ctrl[self._arm_act] = PANDA_HOME_Q
+        self.data.ctrl[self._arm_act] = start_q
         self.data.ctrl[self._arm_vel_act] = 0.0
         self.data.ctrl[self._finger_act] = self.gripper.limits.gripper_width_max_m / 2
         mujoco.mj_forward(self.model, self.data)
-        self.controller.reset(np.array(PANDA_HOME_Q))
+        self.controller.reset(start_q)
         self.gripper.reset()
         tcp_position, tcp_rotation = self.controller.tcp_pose()
         hold = np.array([*tcp_position, yaw_of_rotation(tcp_rotation), 0.0])
@@ -146,6 +149,16 @@ class DynamicSceneEnv(gym.Env):
         self.success_tracker = self.scene.new_success_tracker(self.model)
         self._flow_capture = None
         return self._observation(), {"is_success": False, "speed_cm_s": speed_cm_s}
+
+    def _initial_arm_pose(self, rng: np.random.Generator) -> np.ndarray:
+        """The arm's joint angles at reset: the ready pose, or with ``initial_pose_jitter_rad`` > 0 the
+        ready pose plus a uniform per-joint offset (drawn after everything else, so an episode's scene
+        is the same with and without it). Used for demonstrations whose first reach starts from
+        anywhere around the ready pose, not from one fixed hand position (docs/minivla.md)."""
+        home = np.array(PANDA_HOME_Q, dtype=np.float64)
+        if self.initial_pose_jitter_rad <= 0:
+            return home
+        return home + rng.uniform(-1.0, 1.0, home.shape) * self.initial_pose_jitter_rad
 
     def _randomize_cell(self, rng: np.random.Generator) -> None:
         """Appendix B: lighting direction and a small camera-relative pose jitter per episode."""

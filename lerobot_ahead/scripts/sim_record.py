@@ -22,7 +22,7 @@ features never reach a policy.
 import json
 import logging
 import sys
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -138,6 +138,10 @@ def dataset_features(cfg: DynamicSceneEnvConfig) -> dict:
     return features
 
 
+def cfg_env_class(env_type: str) -> type:
+    return EnvConfig.get_choice_class(env_type)
+
+
 class RecordingState:
     """Progress of a recording, saved next to the dataset's metadata after every episode."""
 
@@ -156,6 +160,9 @@ class RecordingState:
                 "episode finished yet. Start a new recording without --resume."
             )
         saved = json.loads(self.path.read_text())
+        # A field added to the env config after the recording started is read as its default there.
+        defaults = {f.name: f.default for f in fields(cfg_env_class(self.env["type"])) if f.default is not MISSING}
+        saved["env"] = {**{k: defaults[k] for k in self.env if k not in saved["env"] and k in defaults}, **saved["env"]}
         if saved["env"] != self.env:
             raise ValueError(
                 f"--resume with a different env config than the recording's: recorded {saved['env']}, "
