@@ -59,7 +59,7 @@ def run_cell(
         noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
-            action = noise.perturb(driver.act(observation), driver.execution_noise_scale())
+            action = noise.perturb(driver.act(observation), driver.execution_noise_scale)
             observation, _, terminated, truncated, info = driver.step(action)
             done, steps = terminated or truncated, steps + 1
         successes += bool(info["is_success"])

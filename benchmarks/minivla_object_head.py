@@ -3,8 +3,10 @@
 On recorded frames (every ``--every``-th training episode, frames 0 and 2 as "early" plus one random
 later frame), prints the object head's error on the cup-to-TCP offset (x, y), the keypoints' distance to
 the cup's and the TCP's projections (patches; needs ``keypoint_camera_*``), and the test error of a
-quadratic ridge regression fit on the keypoints (4 of 5 frames fit, the fifth tested): how well the
-keypoints alone locate the cup relative to the hand, whatever the head learned (docs/minivla.md).
+quadratic ridge regression fit on the keypoints (4 of 5 frames fit, the fifth tested), and of a fresh
+head of the trained one's architecture fitted on the same frames (L1, AdamW 3e-4, batch 32, ``--refit-steps``):
+how well the keypoints alone locate the cup relative to the hand, whatever the head learned in
+training, where episode starts are ~3% of the frames instead of 2 in 3 here (docs/minivla.md).
 
     python benchmarks/minivla_object_head.py --policy.path CKPT \
         --dataset.repo_id local/static_expert_4scenes_rel --dataset.root data/static_expert_4scenes_rel
@@ -58,6 +60,8 @@ def probe(args: argparse.Namespace) -> dict:
     fit = features[~test]
     ridge = features @ np.linalg.solve(fit.T @ fit + 1e-3 * np.eye(fit.shape[1]), fit.T @ y[~test])
 
+    refit = refit_head(x, y, ~test, policy.config.dim_model, args.refit_steps)
+
     def err(pred: np.ndarray, rows: np.ndarray) -> list[float]:
         return [round(float(v), 4) for v in np.abs(pred - y)[rows][:, :2].mean(0)]
 
@@ -66,10 +70,32 @@ def probe(args: argparse.Namespace) -> dict:
         "frames": len(x),
         "head_offset_error_xy_m": {"early": err(head, early & test), "rest": err(head, ~early & test)},
         "ridge_on_keypoints_error_xy_m": {"early": err(ridge, early & test), "rest": err(ridge, ~early & test)},
+        f"refit_head_{args.refit_steps}_steps_error_xy_m": {
+            "early": err(refit, early & test),
+            "rest": err(refit, ~early & test),
+        },
     }
     if kp_err:
         result["keypoint_error_patches_object_tcp"] = [round(float(v), 3) for v in np.array(kp_err)[early].mean(0)]
     return result
+
+
+def refit_head(x: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, width: int, steps: int) -> np.ndarray:
+    """A fresh object head (keypoints -> MLP -> offset, as MiniVLA's) fitted by L1 in decimetres on
+    ``fit_rows``; its predictions for every frame."""
+    torch.manual_seed(0)
+    head = torch.nn.Sequential(torch.nn.Linear(x.shape[1], width), torch.nn.GELU(), torch.nn.Linear(width, 3))
+    optimizer = torch.optim.AdamW(head.parameters(), lr=3e-4)
+    inputs, targets = torch.tensor(x, dtype=torch.float32), torch.tensor(y, dtype=torch.float32)
+    rows = torch.from_numpy(np.flatnonzero(fit_rows))
+    for _ in range(steps):
+        batch = rows[torch.randint(len(rows), (32,))]
+        loss = 10.0 * (head(inputs[batch]) - targets[batch]).abs().mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        return head(inputs).numpy()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -78,6 +104,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--dataset.repo_id", dest="dataset_repo_id", required=True)
     parser.add_argument("--dataset.root", dest="dataset_root", default=None)
     parser.add_argument("--every", type=int, default=4, help="probe every k-th episode")
+    parser.add_argument("--refit-steps", type=int, default=600, help="steps of the fresh head's fit")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     result = probe(args)

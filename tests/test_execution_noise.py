@@ -22,7 +22,7 @@ def test_offset_stream_is_the_seeds_and_scaled_only_on_xyz():
     lag1 = np.mean([np.corrcoef(offsets[:-1, k], offsets[1:, k])[0, 1] for k in range(3)])
     assert lag1 > 0.8  # an OU process with tau 0.5 s at 30 Hz: exp(-1/15) = 0.94
     half = ExecutionNoise(0.01, 0.5, 1 / 30, 3)
-    np.testing.assert_allclose(half.perturb(action, 0.5)[:3] - action[:3], 0.5 * offsets[0], atol=1e-6)
+    np.testing.assert_allclose(half.perturb(action, lambda: 0.5)[:3] - action[:3], 0.5 * offsets[0], atol=1e-6)
     assert ExecutionNoise(0.0, 0.5, 1 / 30, 3).perturb(action) is action
     with pytest.raises(ValueError, match="correlation time"):
         ExecutionNoise(0.01, 0.0, 1 / 30, 3)

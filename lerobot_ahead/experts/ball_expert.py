@@ -114,8 +114,9 @@ class BallBlockExpert:
 
     def execution_noise_scale(self, env: DynamicSceneEnv) -> float:
         """Share of a recording's DART noise to execute now: fading linearly to 0 over the last
-        NOISE_FADE_M above the hover height over a resting ball (a ball the fingers touch rolls away:
-        measured, 0 of 12 static episodes succeed with 1 cm of noise down to the ball), above the
+        NOISE_FADE_M above the hover height over a resting ball (measured, seeds 500000..500011: with 1
+        cm of noise down to the ball 0 of 12 static episodes succeeded, 5 of 12 without noise, both under
+        the old static check), above the
         block height for a rolling one, so the hand still ends where the expert puts it."""
         state = env.privileged_state()
         if self._static:

@@ -13,6 +13,7 @@ few-millimetre grasp is executed cleanly and the demonstrations still succeed.
 """
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -29,11 +30,12 @@ class ExecutionNoise:
         self._rng = np.random.default_rng([seed, 7919])
         self.offset = self._rng.normal(0.0, std_m, 3) if std_m > 0 else np.zeros(3)
 
-    def perturb(self, action: np.ndarray, scale: float = 1.0) -> np.ndarray:
-        """The action to execute: ``action`` with ``scale`` times the next offset added to x, y, z."""
+    def perturb(self, action: np.ndarray, scale: Callable[[], float] | None = None) -> np.ndarray:
+        """The action to execute: ``action`` with the next offset added to x, y, z, times ``scale()``
+        (the driver's ``execution_noise_scale``, asked only when there is noise; None: 1)."""
         if self.std_m == 0:
             return action
         self.offset = self._keep * self.offset + math.sqrt(1.0 - self._keep**2) * self._rng.normal(0.0, self.std_m, 3)
         executed = action.copy()
-        executed[:3] = executed[:3] + scale * self.offset
+        executed[:3] = executed[:3] + (1.0 if scale is None else scale()) * self.offset
         return executed

@@ -138,10 +138,6 @@ def dataset_features(cfg: DynamicSceneEnvConfig) -> dict:
     return features
 
 
-def cfg_env_class(env_type: str) -> type:
-    return EnvConfig.get_choice_class(env_type)
-
-
 class RecordingState:
     """Progress of a recording, saved next to the dataset's metadata after every episode."""
 
@@ -149,6 +145,7 @@ class RecordingState:
         self.path = root / STATE_FILE
         self.env = {k: v for k, v in asdict(cfg.env).items() if k not in ("features", "features_map")}
         self.env["type"] = cfg.env.type
+        self._env_defaults = {f.name: f.default for f in fields(cfg.env) if f.default is not MISSING}
         self.action_noise = {"std_m": cfg.action_noise_m, "tau_s": cfg.action_noise_tau_s}
         self.next_attempt = 0
         self.kept = 0
@@ -161,8 +158,8 @@ class RecordingState:
             )
         saved = json.loads(self.path.read_text())
         # A field added to the env config after the recording started is read as its default there.
-        defaults = {f.name: f.default for f in fields(cfg_env_class(self.env["type"])) if f.default is not MISSING}
-        saved["env"] = {**{k: defaults[k] for k in self.env if k not in saved["env"] and k in defaults}, **saved["env"]}
+        added_later = {k: v for k, v in self._env_defaults.items() if k in self.env and k not in saved["env"]}
+        saved["env"] = {**added_later, **saved["env"]}
         if saved["env"] != self.env:
             raise ValueError(
                 f"--resume with a different env config than the recording's: recorded {saved['env']}, "
@@ -252,7 +249,7 @@ def record_episode(
         if with_flow:
             frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
         action = driver.act(observation)
-        executed = noise.perturb(action, driver.execution_noise_scale())
+        executed = noise.perturb(action, driver.execution_noise_scale)
         observation, _, terminated, truncated, info = driver.step(executed)
         success = bool(info["is_success"])
         done = terminated or truncated
