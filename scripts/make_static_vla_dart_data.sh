@@ -8,36 +8,11 @@
 # Seeds 20000.. (the clean recordings use 0.., probes 50000.., evaluation >= 100000).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/static_vla_data_lib.sh
 episodes=${1:-120}
 noise=${2:-0.01}
-scenes=(dyn_conveyor dyn_beam dyn_pole_push dyn_rolling_ball)
-for scene in "${scenes[@]}"; do
-  if [ ! -d "data/${scene}_static_expert" ]; then
-    echo "data/${scene}_static_expert is missing: run bash scripts/make_static_vla_data.sh first" >&2
-    exit 1
-  fi
-done
-record() {  # scene
-  local root=data/$1_static_dart resume=false
-  if [ -f "$root/meta/lerobot_ahead_recording.json" ]; then resume=true; fi
-  .venv/bin/lerobot-ahead-sim-record --config_path="configs/sim_record/$1_static_expert.yaml" \
-    --episodes="$episodes" --seed=20000 --action_noise_m="$noise" --action_noise_tau_s=0.5 \
-    --dataset.root="$root" --dataset.repo_id="local/$1_static_dart" --resume="$resume"
-}
+require_static expert scripts/make_static_vla_data.sh
+record() { record_static dart "$1" "$episodes" 20000 --action_noise_m="$noise" --action_noise_tau_s=0.5; }
 record dyn_conveyor & record dyn_beam & wait
 record dyn_pole_push & record dyn_rolling_ball & wait
-ids="" roots=""
-for scene in "${scenes[@]}"; do
-  ids+="'local/${scene}_static_expert', 'local/${scene}_static_dart', "
-  roots+="'data/${scene}_static_expert', 'data/${scene}_static_dart', "
-done
-rm -rf data/static_dart_4scenes data/static_dart_4scenes_aux data/static_dart_4scenes_rel
-.venv/bin/lerobot-edit-dataset --new_repo_id=local/static_dart_4scenes --new_root=data/static_dart_4scenes \
-  --operation.type=merge --operation.repo_ids="[${ids%, }]" --operation.roots="[${roots%, }]"
-.venv/bin/lerobot-ahead-expose-privileged --dataset.repo_id=local/static_dart_4scenes \
-  --dataset.root=data/static_dart_4scenes --output.root=data/static_dart_4scenes_aux --overwrite=true
-.venv/bin/lerobot-edit-dataset --repo_id=local/static_dart_4scenes_aux --root=data/static_dart_4scenes_aux \
-  --new_repo_id=local/static_dart_4scenes_rel --new_root=data/static_dart_4scenes_rel \
-  --operation.type=recompute_stats --operation.relative_action=true --operation.chunk_size=8 \
-  --operation.relative_exclude_joints="[gripper]"
-echo "training dataset: data/static_dart_4scenes_rel"
+build_training_set static_dart_4scenes expert dart

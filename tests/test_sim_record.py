@@ -105,3 +105,90 @@ def test_resume_reads_env_fields_added_later_as_their_defaults(tmp_path):
     jittered = SimRecordConfig(env=jittered_env, dataset=SimDatasetConfig(repo_id="local/x"))
     with pytest.raises(ValueError, match="different env config"):
         RecordingState(tmp_path, jittered).load()
+
+
+KILLED_RECORDING = """
+import os, signal, sys
+from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+from lerobot_ahead.scripts import sim_record
+
+real, attempts = sim_record.record_episode, []
+
+def killed_on_the_fourth_attempt(*args, **kwargs):
+    attempts.append(1)
+    if len(attempts) == 4:
+        os.kill(os.getpid(), signal.SIGKILL)  # no finally, no finalize: files left half-written
+    return real(*args, **kwargs)
+
+sim_record.record_episode = killed_on_the_fourth_attempt
+sim_record.record(sim_record.SimRecordConfig(
+    env=DynConveyorEnvConfig(speed_cm_s=0.0, latency_ms=0.0),
+    dataset=sim_record.SimDatasetConfig(repo_id="local/test_sim_record", root=sys.argv[1]),
+    episodes=4, seed=100, keep_failed=True, checkpoint_every=2,
+))
+"""
+
+
+def test_a_killed_recording_resumes_from_its_last_checkpoint(tmp_path):
+    """SIGKILL after 3 episodes (checkpoint at 2): resume drops the third's unreadable files and records it again."""
+    import subprocess
+    import sys
+
+    root = tmp_path / "ds"
+    killed = subprocess.run([sys.executable, "-c", KILLED_RECORDING, str(root)], capture_output=True, timeout=300)
+    assert killed.returncode == -9, killed.stderr.decode()[-2000:]
+    assert json.loads((root / STATE_FILE).read_text())["kept"] == 2  # the state is the checkpoint's
+    cfg = config(root, 4, resume=True)
+    cfg.keep_failed, cfg.checkpoint_every = True, 2
+    record(cfg)
+    dataset = LeRobotDataset("local/test_sim_record", root=root)
+    assert dataset.meta.total_episodes == 4
+    assert {int(i) for i in dataset.hf_dataset["episode_index"]} == {0, 1, 2, 3}
+    assert dataset[dataset.meta.total_frames - 1]["observation.images.front"].shape == (3, 224, 224)
+    fresh = tmp_path / "fresh"  # the same seeds recorded in one go give the same episodes
+    uninterrupted = config(fresh, 4)
+    uninterrupted.keep_failed = True
+    record(uninterrupted)
+    reference = LeRobotDataset("local/test_sim_record", root=fresh)
+    actions = [np.stack([np.asarray(a) for a in ds.hf_dataset["action"]]) for ds in (dataset, reference)]
+    np.testing.assert_array_equal(*actions)
+
+
+def test_sigterm_stops_the_recording_finalized(tmp_path, monkeypatch):
+    """`kill <pid>` stops like Ctrl-C: the episodes so far are finalized and the recording resumes."""
+    import os
+    import signal
+
+    from lerobot_ahead.scripts import sim_record
+
+    real, attempts = sim_record.record_episode, []
+
+    def terminated_on_the_second_attempt(*args, **kwargs):
+        attempts.append(1)
+        if len(attempts) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sim_record, "record_episode", terminated_on_the_second_attempt)
+    root = tmp_path / "ds"
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        record(config(root, 3))
+    assert LeRobotDataset("local/test_sim_record", root=root).meta.total_episodes == 1
+    monkeypatch.setattr(sim_record, "record_episode", real)
+    record(config(root, 2, resume=True))
+    assert LeRobotDataset("local/test_sim_record", root=root).meta.total_episodes == 2
+
+
+def test_a_recording_killed_before_checkpoints_existed_is_named(tmp_path):
+    from lerobot_ahead.scripts.sim_record import RecordingState
+
+    cfg = config(tmp_path, 10, resume=True)
+    (tmp_path / "meta").mkdir()
+    state = RecordingState(tmp_path, cfg)
+    state.kept = state.next_attempt = 9
+    state.save()
+    saved = json.loads((tmp_path / STATE_FILE).read_text())
+    del saved["checkpoint"]  # a state file of the earlier format, with no meta/episodes beside it
+    (tmp_path / STATE_FILE).write_text(json.dumps(saved))
+    with pytest.raises(RuntimeError, match="cannot be resumed; delete it"):
+        record(cfg)

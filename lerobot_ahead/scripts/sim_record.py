@@ -9,7 +9,9 @@ the world model is fine-tuned on; the static expert demonstrations the frozen VL
 The driver is the privileged scripted expert (default) or any LeRobot policy (``--policy.path=...``).
 Episode ``i`` of the recording uses env seed ``seed + i`` (attempts, counting discarded ones), so a
 recording is reproducible. ``--resume=true`` continues an interrupted recording from the state
-file it keeps in the dataset's ``meta/`` folder; a finished episode is never lost.
+file it keeps in the dataset's ``meta/`` folder. The dataset is finalized every ``--checkpoint_every``
+episodes (and on Ctrl-C, SIGTERM or SIGHUP), so a recording killed outright resumes from its last
+checkpoint (:mod:`lerobot_ahead.scripts.recording_checkpoint`).
 
 Features written: ``observation.images.front`` (video), ``observation.state`` (12), ``action`` (5),
 ``next.success``/``next.done``, and privileged ground truth under ``privileged.*`` (object position
@@ -21,7 +23,12 @@ features never reach a policy.
 
 import json
 import logging
+import shutil
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -38,6 +45,7 @@ from tqdm import tqdm
 from lerobot_ahead.envs.configs import CAMERA_KEY, DynamicSceneEnvConfig
 from lerobot_ahead.scripts.drivers import EpisodeDriver, make_driver
 from lerobot_ahead.scripts.execution_noise import ExecutionNoise
+from lerobot_ahead.scripts.recording_checkpoint import roll_back, take_checkpoint
 
 STATE_FILE = "meta/lerobot_ahead_recording.json"
 CARD_TEMPLATE = Path(__file__).resolve().parents[2] / "datasets_cards" / "sim_expert.md"
@@ -75,6 +83,8 @@ class SimRecordConfig:
         so the grasp itself is executed cleanly. 0: no noise.
     action_noise_tau_s: correlation time of that offset (an Ornstein-Uhlenbeck process, reseeded per
         episode from the episode's seed).
+    checkpoint_every: kept episodes between durable checkpoints (the dataset finalized and reopened):
+        a recording killed outright loses at most these many episodes, recorded again on resume.
     """
 
     env: EnvConfig
@@ -87,6 +97,7 @@ class SimRecordConfig:
     resume: bool = False
     action_noise_m: float = 0.0
     action_noise_tau_s: float = 0.5
+    checkpoint_every: int = 10
 
     def __post_init__(self) -> None:
         if not isinstance(self.env, DynamicSceneEnvConfig):
@@ -108,6 +119,8 @@ class SimRecordConfig:
                 f"--action_noise_m={self.action_noise_m} must be >= 0 and --action_noise_tau_s="
                 f"{self.action_noise_tau_s} > 0"
             )
+        if self.checkpoint_every <= 0:
+            raise ValueError(f"--checkpoint_every={self.checkpoint_every} must be a positive number of episodes")
         if self.max_attempts < 0:
             raise ValueError(f"--max_attempts={self.max_attempts} must be >= 0 (0 means 3x --episodes)")
 
@@ -139,7 +152,12 @@ def dataset_features(cfg: DynamicSceneEnvConfig) -> dict:
 
 
 class RecordingState:
-    """Progress of a recording, saved next to the dataset's metadata after every episode."""
+    """Progress of a recording at its last checkpoint, saved next to the dataset's metadata.
+
+    ``checkpoint`` lists the dataset's files and metadata at that moment
+    (:func:`~lerobot_ahead.scripts.recording_checkpoint.take_checkpoint`); ``None`` in state files
+    written before checkpoints existed.
+    """
 
     def __init__(self, root: Path, cfg: SimRecordConfig) -> None:
         self.path = root / STATE_FILE
@@ -149,6 +167,7 @@ class RecordingState:
         self.action_noise = {"std_m": cfg.action_noise_m, "tau_s": cfg.action_noise_tau_s}
         self.next_attempt = 0
         self.kept = 0
+        self.checkpoint: dict | None = None
 
     def load(self) -> None:
         if not self.path.exists():
@@ -174,6 +193,7 @@ class RecordingState:
                 f"{self.action_noise}. Pass the same --action_noise_m/--action_noise_tau_s, or record a new dataset."
             )
         self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
+        self.checkpoint = saved.get("checkpoint")
 
     def save(self) -> None:
         tmp = self.path.with_suffix(".tmp")
@@ -182,9 +202,15 @@ class RecordingState:
             "action_noise": self.action_noise,
             "next_attempt": self.next_attempt,
             "kept": self.kept,
+            "checkpoint": self.checkpoint,
         }
         tmp.write_text(json.dumps(saved, indent=2))
         tmp.replace(self.path)  # atomic: a crash never leaves a half-written state file
+
+    def commit(self, dataset: LeRobotDataset) -> None:
+        """Record a checkpoint of ``dataset``, which must be finalized and hold ``kept`` episodes."""
+        self.checkpoint = take_checkpoint(Path(dataset.root))
+        self.save()
 
 
 def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
@@ -192,9 +218,30 @@ def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
     if cfg.resume:
         if root is None:
             raise ValueError("--resume=true needs --dataset.root (the folder of the recording to continue)")
-        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=root)
-        state = RecordingState(dataset.root, cfg)
+        state = RecordingState(root, cfg)
         state.load()
+        if state.checkpoint is not None and state.kept == 0:
+            # Killed before its first checkpoint: nothing durable to keep; start the recording again.
+            logging.warning("%s has no finished checkpoint yet: recording it again from the start", root)
+            shutil.rmtree(root)
+            return create_dataset(cfg, root)
+        if state.checkpoint is not None:
+            removed = roll_back(root, state.checkpoint)
+            if removed:
+                logging.warning(
+                    "%s: removed %d files written after the last checkpoint (%d episodes kept, attempt %d); "
+                    "those episodes are recorded again",
+                    root,
+                    len(removed),
+                    state.kept,
+                    state.next_attempt,
+                )
+        elif not (root / "meta" / "episodes").exists():
+            raise RuntimeError(
+                f"{root} was stopped before LeRobot wrote its episode metadata (recorded before checkpoints "
+                "existed, and killed rather than stopped), so it cannot be resumed; delete it and record again."
+            )
+        dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=root)
         if dataset.meta.total_episodes != state.kept:
             raise RuntimeError(
                 f"{dataset.root}: the dataset holds {dataset.meta.total_episodes} episodes but the recording "
@@ -205,6 +252,10 @@ def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
         raise FileExistsError(
             f"{root} already exists: pass --resume=true to continue it, or choose a new --dataset.root"
         )
+    return create_dataset(cfg, root)
+
+
+def create_dataset(cfg: SimRecordConfig, root: Path | None) -> tuple[LeRobotDataset, RecordingState]:
     dataset = LeRobotDataset.create(
         cfg.dataset.repo_id,
         fps=cfg.env.fps,
@@ -214,8 +265,26 @@ def open_dataset(cfg: SimRecordConfig) -> tuple[LeRobotDataset, RecordingState]:
         use_videos=cfg.dataset.video,
     )
     state = RecordingState(dataset.root, cfg)
-    state.save()
+    state.commit(dataset)  # the empty dataset: a recording killed before its first checkpoint starts over
     return dataset, state
+
+
+@contextmanager
+def stop_signals_interrupt() -> Iterator[None]:
+    """SIGTERM and SIGHUP (``kill``, a closed terminal) stop the recording like Ctrl-C: finalized, resumable."""
+
+    def interrupt(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}")
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def record_episode(
@@ -261,10 +330,16 @@ def record_episode(
 
 
 def record(cfg: SimRecordConfig) -> Path:
+    with stop_signals_interrupt():
+        return _record(cfg)
+
+
+def _record(cfg: SimRecordConfig) -> Path:
     dataset, state = open_dataset(cfg)
     driver = make_driver(cfg.env, cfg.policy)
     max_attempts = cfg.max_attempts or 3 * cfg.episodes
     progress = tqdm(total=cfg.episodes, initial=state.kept, desc=f"recording {cfg.env.type}", unit="episode")
+    since_checkpoint = 0
     try:
         while state.kept < cfg.episodes and state.next_attempt < max_attempts:
             success = record_episode(
@@ -279,15 +354,22 @@ def record(cfg: SimRecordConfig) -> Path:
             if success or cfg.keep_failed:
                 dataset.save_episode()
                 state.kept += 1
+                since_checkpoint += 1
                 progress.update(1)
             else:
                 dataset.clear_episode_buffer()
-            state.save()
             progress.set_postfix(attempts=state.next_attempt, kept=state.kept)
+            if since_checkpoint >= cfg.checkpoint_every and state.kept < cfg.episodes:
+                dataset.finalize()
+                state.commit(dataset)
+                dataset = LeRobotDataset.resume(cfg.dataset.repo_id, root=dataset.root)
+                since_checkpoint = 0
     finally:
         progress.close()
         driver.close()
         dataset.finalize()
+        if dataset.meta.total_episodes == state.kept:  # not when stopped inside save_episode
+            state.commit(dataset)
     if state.kept < cfg.episodes:
         logging.warning(
             "Stopped after %d attempts with %d of %d episodes kept (raise --max_attempts or use --keep_failed)",
