@@ -13,6 +13,5 @@ episodes=${1:-120}
 noise=${2:-0.01}
 require_static expert scripts/make_static_vla_data.sh
 record() { record_static dart "$1" "$episodes" 20000 --action_noise_m="$noise" --action_noise_tau_s=0.5; }
-record dyn_conveyor & record dyn_beam & wait
-record dyn_pole_push & record dyn_rolling_ball & wait
+in_pairs record
 build_training_set static_dart_4scenes expert dart

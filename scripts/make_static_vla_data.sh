@@ -10,6 +10,5 @@ cd "$(dirname "$0")/.."
 source scripts/static_vla_data_lib.sh
 episodes=${1:-200}
 record() { record_static expert "$1" "$episodes" 0; }
-record dyn_conveyor & record dyn_beam & wait
-record dyn_pole_push & record dyn_rolling_ball & wait
+in_pairs record
 build_training_set static_expert_4scenes expert

@@ -15,6 +15,5 @@ jitter=${2:-0.2}
 require_static expert scripts/make_static_vla_data.sh
 require_static dart scripts/make_static_vla_dart_data.sh
 record() { record_static jitter "$1" "$episodes" 30000 --env.initial_pose_jitter_rad="$jitter"; }
-record dyn_conveyor & record dyn_beam & wait
-record dyn_pole_push & record dyn_rolling_ball & wait
+in_pairs record
 build_training_set static_jitter_4scenes expert dart jitter

@@ -15,6 +15,18 @@ record_static() {
     --dataset.repo_id="local/${scene}_static_${variant}" --resume="$resume" "$@"
 }
 
+# in_pairs FUNCTION: runs FUNCTION for the scenes two at a time (this machine has 2 cores) and stops the
+# script when any of them fails (a plain `wait` would carry on to the merge with a recording missing).
+in_pairs() {
+  local i first second
+  for ((i = 0; i < ${#scenes[@]}; i += 2)); do
+    "$1" "${scenes[i]}" & first=$!
+    "$1" "${scenes[i + 1]}" & second=$!
+    wait "$first" || { echo "$1 ${scenes[i]} failed (its log is above)" >&2; exit 1; }
+    wait "$second" || { echo "$1 ${scenes[i + 1]} failed (its log is above)" >&2; exit 1; }
+  done
+}
+
 # require_static VARIANT SCRIPT: stop with a clear message when a recording this script merges is missing.
 require_static() {
   local scene
