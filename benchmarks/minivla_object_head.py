@@ -6,7 +6,10 @@ the cup's and the TCP's projections (patches; needs ``keypoint_camera_*``), and 
 quadratic ridge regression fit on the keypoints (4 of 5 frames fit, the fifth tested), and of a fresh
 head of the trained one's architecture fitted on the same frames (L1, AdamW 3e-4, batch 32, ``--refit-steps``):
 how well the keypoints alone locate the cup relative to the hand, whatever the head learned in
-training, where episode starts are ~3% of the frames instead of 2 in 3 here (docs/minivla.md).
+training, where episode starts are ~3% of the frames instead of 2 in 3 here (docs/minivla.md). With
+``keypoint_camera_*`` also the error of a readout with no learned part: keypoints 0 and 1 back-projected
+through that camera onto the cup's and the TCP's heights (the cup's true height, and the probe frames' mean
+cup height as a readout without it would have to assume).
 
     python benchmarks/minivla_object_head.py --policy.path CKPT \
         --dataset.repo_id local/static_expert_4scenes_rel --dataset.root data/static_expert_4scenes_rel
@@ -36,7 +39,7 @@ def probe(args: argparse.Namespace) -> dict:
     dataset = LeRobotDataset(args.dataset_repo_id, root=args.dataset_root)
     starts = dataset.meta.episodes["dataset_from_index"]
     rng = np.random.default_rng(0)
-    keypoints, offsets, head, early, kp_err = [], [], [], [], []
+    keypoints, offsets, head, early, kp_err, kp_grid, heights = [], [], [], [], [], [], []
     for episode in range(0, dataset.meta.total_episodes, args.every):
         for frame in (0, 2, int(rng.integers(10, 100))):
             item = dataset[int(starts[episode]) + frame]
@@ -51,6 +54,8 @@ def probe(args: argparse.Namespace) -> dict:
                 grid = policy.model.keypoint_camera(torch.tensor(np.stack([cup, tcp]))).numpy()
                 in_patches = (points[:2].numpy() + 1) / 2 * (policy.model.grid.rows - 1)
                 kp_err.append(np.linalg.norm(in_patches - grid, axis=1))
+                kp_grid.append(in_patches)
+                heights.append([cup[2], tcp[2]])
             keypoints.append(points.flatten().numpy())
             offsets.append(cup - tcp)
             early.append(frame < 10)
@@ -77,6 +82,15 @@ def probe(args: argparse.Namespace) -> dict:
     }
     if kp_err:
         result["keypoint_error_patches_object_tcp"] = [round(float(v), 3) for v in np.array(kp_err)[early].mean(0)]
+        camera, grid_points, z = policy.model.keypoint_camera, torch.tensor(np.array(kp_grid)), np.array(heights)
+        for name, cup_z in (("true", z[:, 0]), ("mean", np.full(len(z), z[:, 0].mean()))):
+            cup = camera.back_project(grid_points[:, 0].float(), torch.tensor(cup_z).float())
+            tcp = camera.back_project(grid_points[:, 1].float(), torch.tensor(z[:, 1]).float())
+            geometric = (cup - tcp).numpy()
+            result[f"geometric_{name}_cup_height_error_xy_m"] = {
+                "early": err(geometric, early & test),
+                "rest": err(geometric, ~early & test),
+            }
     return result
 
 

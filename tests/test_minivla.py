@@ -273,6 +273,15 @@ def test_pinhole_grid_puts_the_rendered_cup_in_its_patch():
     env.close()
 
 
+def test_pinhole_grid_back_projects_onto_a_height_plane():
+    """back_project inverts the projection for points at a known height (the geometric keypoint readout)."""
+    from lerobot_ahead.policies.minivla.keypoint_targets import PinholeGrid
+
+    grid = PinholeGrid(CELL_CAMERA["keypoint_camera_position"], CELL_CAMERA["keypoint_camera_target"], 60.0, 224, 16)
+    points = torch.tensor([[0.45, -0.2, 0.18], [0.3, 0.25, 0.4], [0.6, 0.0, 0.05]])
+    torch.testing.assert_close(grid.back_project(grid(points), points[:, 2]), points, atol=1e-5, rtol=0)
+
+
 def test_supervised_keypoints_train_the_score_maps_towards_object_and_tcp():
     from lerobot_ahead.policies.minivla.keypoint_targets import soft_patch_targets
 

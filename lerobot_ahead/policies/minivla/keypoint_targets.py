@@ -41,6 +41,16 @@ class PinholeGrid(nn.Module):
         row_px = self.image_size / 2 - self.focal_px * camera[:, 1] / depth
         return torch.stack([row_px, col_px], dim=-1) / self.patch - 0.5
 
+    def back_project(self, grid_points: Tensor, height: Tensor) -> Tensor:
+        """(B, 2) (row, col) in patches and (B,) world heights -> (B, 3) world points: where each pixel's ray
+        meets the horizontal plane at that height (the inverse of :meth:`forward` for points at that height)."""
+        pixels = (grid_points + 0.5) * self.patch
+        right = (pixels[:, 1] - self.image_size / 2) / self.focal_px
+        up = (self.image_size / 2 - pixels[:, 0]) / self.focal_px
+        rays = torch.stack([right, up, torch.ones_like(right)], dim=-1) @ self.axes  # (B, 3) world directions
+        reach = (height - self.eye[2]) / rays[:, 2]
+        return self.eye + reach[:, None] * rays
+
 
 def soft_patch_targets(centres: Tensor, side: int, sigma: float) -> Tensor:
     """(B, 2) (row, col) in patches -> (B, N) Gaussian distribution over the row-major grid's patch centres."""
