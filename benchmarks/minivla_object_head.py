@@ -65,7 +65,9 @@ def probe(args: argparse.Namespace) -> dict:
     fit = features[~test]
     ridge = features @ np.linalg.solve(fit.T @ fit + 1e-3 * np.eye(fit.shape[1]), fit.T @ y[~test])
 
-    refit = refit_head(x, y, ~test, policy.config.dim_model, args.refit_steps)
+    refitted = refit_head(x, y, ~test, policy.config.dim_model, args.refit_steps)
+    with torch.no_grad():
+        refit = refitted(torch.tensor(x).float()).numpy()
 
     def err(pred: np.ndarray, rows: np.ndarray) -> list[float]:
         return [round(float(v), 4) for v in np.abs(pred - y)[rows][:, :2].mean(0)]
@@ -80,6 +82,9 @@ def probe(args: argparse.Namespace) -> dict:
             "rest": err(refit, ~early & test),
         },
     }
+    if args.save_refit is not None:
+        save_refitted(policy, args, refit_head(x, y, np.ones(len(x), bool), policy.config.dim_model, args.refit_steps))
+        result["refitted_checkpoint"] = str(args.save_refit)
     if kp_err:
         result["keypoint_error_patches_object_tcp"] = [round(float(v), 3) for v in np.array(kp_err)[early].mean(0)]
         camera, grid_points, z = policy.model.keypoint_camera, torch.tensor(np.array(kp_grid)), np.array(heights)
@@ -94,9 +99,9 @@ def probe(args: argparse.Namespace) -> dict:
     return result
 
 
-def refit_head(x: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, width: int, steps: int) -> np.ndarray:
-    """A fresh object head (keypoints -> MLP -> offset, as MiniVLA's) fitted by L1 in decimetres on
-    ``fit_rows``; its predictions for every frame."""
+def refit_head(x: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, width: int, steps: int) -> torch.nn.Sequential:
+    """A fresh object head (keypoints -> MLP -> offset, as MiniVLA's ``object_head``) fitted by L1 in
+    decimetres on ``fit_rows``."""
     torch.manual_seed(0)
     head = torch.nn.Sequential(torch.nn.Linear(x.shape[1], width), torch.nn.GELU(), torch.nn.Linear(width, 3))
     optimizer = torch.optim.AdamW(head.parameters(), lr=3e-4)
@@ -108,8 +113,20 @@ def refit_head(x: np.ndarray, y: np.ndarray, fit_rows: np.ndarray, width: int, s
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    with torch.no_grad():
-        return head(inputs).numpy()
+    return head.eval()
+
+
+def save_refitted(policy, args: argparse.Namespace, head: torch.nn.Sequential) -> None:
+    """The checkpoint with its object head replaced by one refitted on every probed frame (2 in 3 are
+    episode starts), processors copied: a closed-loop test of whether the head's fit at the starts is
+    what fails (docs/minivla.md)."""
+    import shutil
+
+    if args.save_refit.exists():
+        raise SystemExit(f"minivla_object_head: {args.save_refit} exists; choose a new --save-refit folder")
+    shutil.copytree(args.policy_path, args.save_refit)
+    policy.model.object_head.load_state_dict(head.state_dict())
+    policy.save_pretrained(args.save_refit)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -120,6 +137,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--every", type=int, default=4, help="probe every k-th episode")
     parser.add_argument("--refit-steps", type=int, default=600, help="steps of the fresh head's fit")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument(
+        "--save-refit",
+        type=Path,
+        default=None,
+        help="also write the checkpoint with its object head refitted on all probed frames to this folder",
+    )
     args = parser.parse_args(argv)
     result = probe(args)
     print(json.dumps(result, indent=1))
