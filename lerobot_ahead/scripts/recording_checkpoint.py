@@ -38,14 +38,14 @@ def take_checkpoint(root: Path) -> dict:
 
 def roll_back(root: Path, checkpoint: dict) -> list[str]:
     """Remove what was written after ``checkpoint`` and restore its metadata; returns the removed files."""
-    keep = set(checkpoint["files"])
-    missing = sorted(keep - set(episode_files(root)))
+    keep, present = set(checkpoint["files"]), episode_files(root)
+    missing = sorted(keep - set(present))
     if missing:
         raise RuntimeError(
             f"{root}: files of the last checkpoint are missing ({', '.join(missing[:3])}...): the recording "
             "was changed by hand, so it cannot be resumed safely. Record into a new --dataset.root."
         )
-    removed = [name for name in episode_files(root) if name not in keep]
+    removed = [name for name in present if name not in keep]
     for name in removed:
         (root / name).unlink()
     shutil.rmtree(root / "images", ignore_errors=True)
