@@ -346,3 +346,53 @@ def test_decode_from_object_head_keeps_the_splice_identity_and_reads_the_head(tm
     assert not torch.allclose(policy.predict_action_chunk(b), before)
     with pytest.raises(ValueError, match="decode_from_object_head"):
         tiny_config(decode_from_object_head=True, object_position_key=None)
+
+
+def _object_input_policy(**overrides) -> tuple[MiniVLAPolicy, dict]:
+    config = _with_inputs(features_with_object_target())
+    for name, value in {"object_token": True, "dropout": 0.0, **overrides}.items():
+        setattr(config, name, value)
+    config.__post_init__()
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config)
+    b = batch(seed=10)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.08], [0.55, 0.1, 0.08]])
+    return policy, b
+
+
+def test_object_token_keeps_the_splice_identity_and_reads_the_head(tmp_path):
+    policy, b = _object_input_policy()
+    policy.eval().save_pretrained(tmp_path)
+    backbone = MiniVLABackbone.from_pretrained(str(tmp_path))
+    tokens = backbone.encode_patches(backbone.preprocess_images(b[IMAGE]))
+    spliced = backbone.decode_actions(tokens, backbone.encode_instruction(b["task"]), b[OBS_STATE])
+    before = policy.predict_action_chunk(b)
+    assert torch.equal(spliced, before)
+    with torch.no_grad():
+        policy.model.object_head[-1].bias += 0.1  # the located object moves: so does the action
+    assert not torch.allclose(policy.predict_action_chunk(b), before)
+    with pytest.raises(ValueError, match="object_token"):
+        tiny_config(object_token=True, object_position_key=None)
+
+
+def test_detached_head_gets_no_action_gradient_and_the_teacher_replaces_it():
+    policy, b = _object_input_policy(object_head_detach=True, object_position_loss_weight=0.0)
+    policy.forward(b)[0].backward()
+    assert all(p.grad is None or p.grad.abs().sum() == 0 for p in policy.model.object_head.parameters())
+    assert policy.model.object_token.weight.grad.abs().sum() > 0
+    policy, b = _object_input_policy(object_position_loss_weight=0.0)  # not detached: the action trains the head
+    policy.forward(b)[0].backward()
+    assert sum(p.grad.abs().sum() for p in policy.model.object_head.parameters()) > 0
+    # teacher probability 1, no noise: the decoder reads the recorded object input, not the head
+    policy, b = _object_input_policy(object_teacher_prob=1.0)
+    _, info = policy.forward(b)
+    tokens = policy.model.encode_patches(policy.model.preprocess_images(b[IMAGE]))
+    instruction = policy.encode_instruction(b["task"])
+    taught = policy.model.decode_actions(tokens, instruction, b[OBS_STATE], located=b[OBJECT_KEY])
+    torch.testing.assert_close(info["l1_loss"], (taught - b[ACTION]).abs().mean().item(), rtol=1e-5, atol=1e-6)
+    for bad in ({"object_teacher_prob": 1.5}, {"object_teacher_noise_m": -0.01}):
+        with pytest.raises(ValueError, match="object_teacher"):
+            tiny_config(object_token=True, **bad)
+    with pytest.raises(ValueError, match="object_token=true or"):
+        tiny_config(object_teacher_prob=0.5)

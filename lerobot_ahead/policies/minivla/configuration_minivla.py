@@ -71,6 +71,21 @@ class MiniVLAConfig(PreTrainedConfig):
         docs/minivla.md). The object head's L1 is weighted the same way (measured: unweighted, after 400
         steps it located the cup 12 cm off at the episode start while its keypoints were within half a
         patch). 0: plain L1.
+    object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
+        where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
+        frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
+        (docs/minivla.md, "Jittered starts").
+    object_token: the object head's 3-vector (the object's position or its offset from the TCP, read from the
+        patch tokens' keypoints) is also one memory token of the action decoder, so its attention can use it,
+        not only the linear skip of ``decode_from_object_head``. Needs the object head.
+    object_head_detach: the action loss does not reach the object head through the decoder's object input:
+        the head is trained by its own L1 only (measured, docs/minivla.md "Privileged ceiling": a decoder
+        trained jointly with the head learned the head's shrunk offsets, and a better head alone did not help).
+    object_teacher_prob, object_teacher_noise_m: in training, each sample's object input to the decoder is,
+        with this probability, the recorded offset (``object_position_key``) plus Gaussian noise of this std
+        (meters) instead of the head's reading; the decoder learns the action as a function of an accurate
+        object input and of the head's real errors. Inference always reads the head (from the tokens). 0:
+        always the head.
     optimizer_*, scheduler_*: AdamW with warmup and cosine decay.
     """
 
@@ -115,6 +130,11 @@ class MiniVLAConfig(PreTrainedConfig):
     keypoint_loss_weight: float = 0.2
     decode_from_object_head: bool = False
     reach_loss_weight: float = 0.0
+    object_reach_loss_weight: float | None = None
+    object_token: bool = False
+    object_head_detach: bool = False
+    object_teacher_prob: float = 0.0
+    object_teacher_noise_m: float = 0.0
 
     # Training preset
     optimizer_lr: float = 3e-4
@@ -166,8 +186,26 @@ class MiniVLAConfig(PreTrainedConfig):
                 "--policy.decode_from_object_head=true needs the object head: set --policy.object_position_key "
                 "and --policy.n_keypoints > 0"
             )
+        decoder_reads_head = self.decode_from_object_head or self.object_token
+        if self.object_token and (self.object_position_key is None or not self.n_keypoints):
+            raise ValueError(
+                "--policy.object_token=true needs the object head: set --policy.object_position_key and "
+                "--policy.n_keypoints > 0"
+            )
+        if not 0.0 <= self.object_teacher_prob <= 1.0 or self.object_teacher_noise_m < 0:
+            raise ValueError(
+                f"--policy.object_teacher_prob={self.object_teacher_prob} must be in [0, 1] and "
+                f"--policy.object_teacher_noise_m={self.object_teacher_noise_m} >= 0"
+            )
+        if (self.object_teacher_prob > 0 or self.object_head_detach) and not decoder_reads_head:
+            raise ValueError(
+                "--policy.object_teacher_prob / --policy.object_head_detach act on the decoder's object input: "
+                "set --policy.object_token=true or --policy.decode_from_object_head=true"
+            )
         if self.reach_loss_weight < 0:
             raise ValueError(f"--policy.reach_loss_weight={self.reach_loss_weight} must be >= 0 (0: plain L1)")
+        if self.object_reach_loss_weight is not None and self.object_reach_loss_weight < 0:
+            raise ValueError(f"--policy.object_reach_loss_weight={self.object_reach_loss_weight} must be >= 0")
         if self.object_position_loss_weight < 0:
             raise ValueError(f"--policy.object_position_loss_weight={self.object_position_loss_weight} must be >= 0")
 

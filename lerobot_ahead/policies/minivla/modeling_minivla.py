@@ -23,6 +23,7 @@ from lerobot_ahead.policies.minivla.keypoint_targets import PinholeGrid, soft_pa
 from lerobot_ahead.policies.minivla.transformer import Block
 
 IMAGE_MEAN, IMAGE_STD = 0.5, 0.5
+OBJECT_TOKEN_SCALE = 10.0  # the object token reads the head's meters as decimeters (offsets of ~0.1-3 dm)
 
 
 def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
@@ -97,6 +98,11 @@ class MiniVLA(nn.Module):
         self.object_skip = None
         if config.decode_from_object_head:
             self.object_skip = nn.Linear(3, config.chunk_size * action_dim)
+        # config.object_token: the head's 3-vector is also one memory token of the decoder (in decimeters), so the
+        # decoder's attention, not only a linear skip, can use it (e.g. "descend once the cup is under the hand").
+        self.object_token = None
+        if config.object_token:
+            self.object_token = nn.Linear(3, d)
         # Training-only projection for supervised keypoints (config.keypoint_camera_position); no parameters.
         self.keypoint_camera = None
         if config.keypoint_camera_position is not None:
@@ -137,8 +143,14 @@ class MiniVLA(nn.Module):
             raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
         return self.object_head(self.keypoints(patch_tokens).flatten(1))
 
-    def decode_actions(self, patch_tokens: Tensor, instruction: InstructionEmbedding, state: Tensor) -> Tensor:
-        """Patch tokens (B, N, d), instruction, normalized state (B, S) -> normalized chunk (B, K, A)."""
+    def decode_actions(
+        self, patch_tokens: Tensor, instruction: InstructionEmbedding, state: Tensor, located: Tensor | None = None
+    ) -> Tensor:
+        """Patch tokens (B, N, d), instruction, normalized state (B, S) -> normalized chunk (B, K, A).
+
+        ``located`` (B, 3) replaces the object head's reading of ``patch_tokens`` as the decoder's object input
+        (training only, ``config.object_teacher_prob``); at inference it is always read from the tokens.
+        """
         batch = patch_tokens.shape[0]
         device = patch_tokens.device
         words = self.instruction_proj(instruction.tokens.to(device)) + self.source_embed.weight[0]
@@ -149,6 +161,10 @@ class MiniVLA(nn.Module):
         if self.n_keypoints:
             keypoints = self.keypoints(patch_tokens)  # (B, K, 2) expected (row, col)
             parts.insert(2, self.keypoint_proj(keypoints) + self.keypoint_embed)
+        if located is None and (self.object_skip is not None or self.object_token is not None):
+            located = self.object_head(keypoints.flatten(1))
+        if self.object_token is not None:
+            parts.insert(-1, self.object_token(located * OBJECT_TOKEN_SCALE).unsqueeze(1))
         memory = torch.cat(parts, dim=1)  # (B, L + N (+ K) + 1, d)
         extra = memory.shape[1] - words.shape[1]
         keep = torch.cat(
@@ -162,7 +178,6 @@ class MiniVLA(nn.Module):
         if keypoints is not None:
             actions = actions + self.keypoint_skip(keypoints.flatten(1)).view(batch, self.chunk_size, self.action_dim)
         if self.object_skip is not None:
-            located = self.object_head(keypoints.flatten(1))
             actions = actions + self.object_skip(located).view(batch, self.chunk_size, self.action_dim)
         return actions
 
@@ -204,13 +219,15 @@ class MiniVLAPolicy(PreTrainedPolicy):
     def encode_instruction(self, instructions: list[str]) -> InstructionEmbedding:
         return self.text_encoder(instructions, device=self.config.device or "cpu")
 
-    def _chunk(self, batch: dict[str, Tensor], patch_tokens: Tensor | None = None) -> Tensor:
+    def _chunk(
+        self, batch: dict[str, Tensor], patch_tokens: Tensor | None = None, located: Tensor | None = None
+    ) -> Tensor:
         if patch_tokens is None:
             patch_tokens = self._patch_tokens(batch)
         tasks = batch["task"]
         instructions = [tasks] * patch_tokens.shape[0] if isinstance(tasks, str) else list(tasks)
         instruction = self.encode_instruction(instructions)
-        return self.model.decode_actions(patch_tokens, instruction, batch[OBS_STATE])
+        return self.model.decode_actions(patch_tokens, instruction, batch[OBS_STATE], located)
 
     def _patch_tokens(self, batch: dict[str, Tensor]) -> Tensor:
         return self.model.encode_patches(self.model.preprocess_images(batch[self.image_key]))
@@ -243,33 +260,54 @@ class MiniVLAPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Action-chunk L1 (masked at episode ends), plus the auxiliary object-position L1 when the batch has it."""
         patch_tokens = self._patch_tokens(batch)
-        predicted = self._chunk(batch, patch_tokens)  # (B, K, A)
-        error = F.l1_loss(predicted, batch[ACTION], reduction="none")
-        valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
         # Frames whose target is far from the hand (normalized relative x, y of the chunk's first step) weigh
         # more: they are the few where only the image says where to go (config.reach_loss_weight).
         reach = 1.0 + self.config.reach_loss_weight * batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
+        key = self.config.object_position_key
+        logs: dict = {}
+        object_loss = located = target = tcp = None
+        if self.model.object_head is not None and key is not None and key in batch:
+            target = batch[key].to(patch_tokens.dtype)
+            if target.ndim == 3:  # (B, T, 3) when observation delta indices are set: the current frame is the last
+                target = target[:, -1]
+            needs_tcp = self.config.object_position_relative or self.model.keypoint_camera is not None
+            tcp = self._raw_tcp(batch[OBS_STATE]) if needs_tcp else None
+            offset = target - tcp if self.config.object_position_relative else target
+            head = self.model.locate_object(patch_tokens)
+            object_error = F.l1_loss(head, offset, reduction="none").mean(-1)  # (B,)
+            object_reach = reach
+            if self.config.object_reach_loss_weight is not None:
+                object_reach = 1.0 + self.config.object_reach_loss_weight * batch[ACTION][:, 0, :2].norm(dim=-1)
+            object_loss = 10.0 * (object_error * object_reach).sum() / object_reach.sum()  # decimeters, reach-weighted
+            logs["object_l1_dm"] = object_loss.item()
+            located = self._decoder_object_input(head, offset)
+        predicted = self._chunk(batch, patch_tokens, located)  # (B, K, A)
+        error = F.l1_loss(predicted, batch[ACTION], reduction="none")
+        valid = ~batch[f"{ACTION}_is_pad"].unsqueeze(-1) if f"{ACTION}_is_pad" in batch else torch.ones_like(error)
         weight = valid.to(error.dtype).expand_as(error) * reach[:, None, None]
         action_loss = (error * weight).sum() / weight.sum().clamp(min=1e-6)
-        logs = {"l1_loss": action_loss.item()}
-        key = self.config.object_position_key
-        if self.model.object_head is None or key is None or key not in batch:
+        logs["l1_loss"] = action_loss.item()
+        if object_loss is None:
             return action_loss, logs
-        target = batch[key].to(patch_tokens.dtype)
-        if target.ndim == 3:  # (B, T, 3) when observation delta indices are set: the current frame is the last
-            target = target[:, -1]
-        needs_tcp = self.config.object_position_relative or self.model.keypoint_camera is not None
-        tcp = self._raw_tcp(batch[OBS_STATE]) if needs_tcp else None
-        offset = target - tcp if self.config.object_position_relative else target
-        object_error = F.l1_loss(self.model.locate_object(patch_tokens), offset, reduction="none").mean(-1)  # (B,)
-        object_loss = 10.0 * (object_error * reach).sum() / reach.sum()  # decimeters, reach-weighted as the action
-        logs["object_l1_dm"] = object_loss.item()
         loss = action_loss + self.config.object_position_loss_weight * object_loss
         if self.model.keypoint_camera is not None:
             keypoint_loss, keypoint_logs = self._keypoint_loss(patch_tokens, target, tcp)
             logs |= keypoint_logs
             loss = loss + self.config.keypoint_loss_weight * keypoint_loss
         return loss, logs
+
+    def _decoder_object_input(self, head: Tensor, offset: Tensor) -> Tensor | None:
+        """What the decoder reads as the object's 3-vector in training (config.object_head_detach,
+        object_teacher_prob, object_teacher_noise_m). None: the head's own output (as at inference)."""
+        cfg = self.config
+        if not (cfg.object_head_detach or cfg.object_teacher_prob > 0):
+            return None
+        located = head.detach() if cfg.object_head_detach else head
+        if cfg.object_teacher_prob > 0:
+            teacher = offset + cfg.object_teacher_noise_m * torch.randn_like(offset)
+            use_teacher = torch.rand(offset.shape[0], 1, device=offset.device) < cfg.object_teacher_prob
+            located = torch.where(use_teacher, teacher, located)
+        return located
 
     def _keypoint_loss(self, patch_tokens: Tensor, object_position: Tensor, tcp: Tensor) -> tuple[Tensor, dict]:
         """Cross-entropy of keypoints 0 (object) and 1 (TCP) against the patches they project to (config)."""
