@@ -122,6 +122,11 @@ def save_refitted(policy, args: argparse.Namespace, head: torch.nn.Sequential) -
     what fails (docs/minivla.md)."""
     import shutil
 
+    if not isinstance(policy.model.object_head, torch.nn.Sequential):
+        raise SystemExit(
+            "minivla_object_head: --save-refit refits a keypoint object head; this checkpoint's is "
+            f"object_head_type={policy.config.object_head_type!r}"
+        )
     if args.save_refit.exists():
         raise SystemExit(f"minivla_object_head: {args.save_refit} exists; choose a new --save-refit folder")
     shutil.copytree(args.policy_path, args.save_refit)

@@ -396,3 +396,23 @@ def test_detached_head_gets_no_action_gradient_and_the_teacher_replaces_it():
             tiny_config(object_token=True, **bad)
     with pytest.raises(ValueError, match="object_token=true or"):
         tiny_config(object_teacher_prob=0.5)
+
+
+def test_attention_object_head_reads_the_tokens_without_keypoints(tmp_path):
+    policy, b = _object_input_policy(object_head_type="attention", n_keypoints=0, decode_from_object_head=True)
+    _, info = policy.forward(b)
+    assert info["object_l1_dm"] > 0
+    policy.zero_grad()
+    tokens = policy.model.encode_patches(policy.model.preprocess_images(b[IMAGE]))
+    policy.model.locate_object(tokens).sum().backward()
+    assert policy.model.patch_embed.weight.grad.abs().sum() > 0  # the head reads the patch tokens
+    policy.eval().save_pretrained(tmp_path)
+    backbone = MiniVLABackbone.from_pretrained(str(tmp_path))
+    tokens = backbone.encode_patches(backbone.preprocess_images(b[IMAGE]))
+    spliced = backbone.decode_actions(tokens, backbone.encode_instruction(b["task"]), b[OBS_STATE])
+    assert torch.equal(spliced, policy.predict_action_chunk(b))  # the splice identity holds with this head too
+    with torch.no_grad():
+        policy.model.object_head.out.bias += 0.5
+    assert not torch.allclose(policy.predict_action_chunk(b), spliced)
+    with pytest.raises(ValueError, match="object_head_type"):
+        tiny_config(object_head_type="mlp")

@@ -71,6 +71,9 @@ class MiniVLAConfig(PreTrainedConfig):
         docs/minivla.md). The object head's L1 is weighted the same way (measured: unweighted, after 400
         steps it located the cup 12 cm off at the episode start while its keypoints were within half a
         patch). 0: plain L1.
+    object_head_type: "keypoints": the head is an MLP on the spatial-softmax keypoints (shipped checkpoint);
+        "attention": a learned query attends over the patch tokens (``ObjectAttentionHead``), which reads
+        where inside a patch the object is (keypoints blur neighbouring patches: docs/minivla.md).
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
@@ -131,6 +134,7 @@ class MiniVLAConfig(PreTrainedConfig):
     decode_from_object_head: bool = False
     reach_loss_weight: float = 0.0
     object_reach_loss_weight: float | None = None
+    object_head_type: str = "keypoints"
     object_token: bool = False
     object_head_detach: bool = False
     object_teacher_prob: float = 0.0
@@ -181,16 +185,21 @@ class MiniVLAConfig(PreTrainedConfig):
                 "supervised keypoints (--policy.keypoint_camera_position) need --policy.n_keypoints >= 2 and "
                 "--policy.object_position_key (keypoint 0 follows the object, keypoint 1 the TCP)"
             )
-        if self.decode_from_object_head and (self.object_position_key is None or not self.n_keypoints):
+        has_object_head = self.object_position_key is not None and (
+            self.n_keypoints > 0 or self.object_head_type == "attention"
+        )
+        if self.decode_from_object_head and not has_object_head:
             raise ValueError(
                 "--policy.decode_from_object_head=true needs the object head: set --policy.object_position_key "
-                "and --policy.n_keypoints > 0"
+                "and --policy.n_keypoints > 0 (or --policy.object_head_type=attention)"
             )
+        if self.object_head_type not in ("keypoints", "attention"):
+            raise ValueError(f"--policy.object_head_type={self.object_head_type!r}: use 'keypoints' or 'attention'")
         decoder_reads_head = self.decode_from_object_head or self.object_token
-        if self.object_token and (self.object_position_key is None or not self.n_keypoints):
+        if self.object_token and not has_object_head:
             raise ValueError(
                 "--policy.object_token=true needs the object head: set --policy.object_position_key and "
-                "--policy.n_keypoints > 0"
+                "--policy.n_keypoints > 0 (or --policy.object_head_type=attention)"
             )
         if not 0.0 <= self.object_teacher_prob <= 1.0 or self.object_teacher_noise_m < 0:
             raise ValueError(

@@ -44,6 +44,32 @@ def sincos_grid(side: int, dim: int) -> Tensor:
     return torch.nn.functional.pad(grid, (0, dim - grid.shape[-1]))
 
 
+class ObjectAttentionHead(nn.Module):
+    """The object's 3-vector read from the patch tokens by a learned query that attends over all of them
+    (attention pooling, as a ViT's MAP head), then a linear readout in decimeters.
+
+    Why not the spatial-softmax keypoints (``object_head_type="keypoints"``): a patch spans about 10 cm at the
+    cup, and with the hand and the cup in neighbouring patches the two keypoints' score maps blur into each
+    other; measured on a probe episode (docs/minivla.md, "Privileged ceiling"), keypoint 0 sat 0.4 patches off
+    the cup towards the hand and keypoint 1 0.26 off the hand towards the cup, so a 9 cm offset read as 2 cm.
+    A token's content says where inside its patch the cup's pixels are; attention over the tokens can read
+    that sub-patch position, a softmax-weighted mean of patch centres cannot.
+    """
+
+    def __init__(self, config: MiniVLAConfig) -> None:
+        super().__init__()
+        d = config.dim_model
+        self.query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
+        self.attend = Block(d, config.n_heads, config.dim_feedforward, config.dropout, cross=True)
+        self.norm = nn.LayerNorm(d)
+        self.out = nn.Linear(d, 3)
+
+    def forward(self, patch_tokens: Tensor) -> Tensor:
+        """Patch tokens (B, N, d) -> (B, 3) in meters."""
+        query = self.query.expand(patch_tokens.shape[0], -1, -1)
+        return self.out(self.norm(self.attend(query, patch_tokens)))[:, 0] / OBJECT_TOKEN_SCALE
+
+
 class MiniVLA(nn.Module):
     """ViT-style patch encoder + parallel action decoder over [instruction, patches, state]."""
 
@@ -90,8 +116,10 @@ class MiniVLA(nn.Module):
         # Training-only auxiliary head (config.object_position_key): the object's world position from the keypoints.
         # Dense supervision of "where is the object" in the tokens; measured without it: after 1200 steps the reach
         # ignored the cup's position along the belt (docs/minivla.md). At inference only with decode_from_object_head.
-        self.object_head = None
-        if config.object_position_key is not None and self.n_keypoints:
+        self.object_head: nn.Module | None = None
+        if config.object_position_key is not None and config.object_head_type == "attention":
+            self.object_head = ObjectAttentionHead(config)
+        elif config.object_position_key is not None and self.n_keypoints:
             self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
         # config.decode_from_object_head: the head's object position (or offset from the TCP) also reaches the action
         # through a linear skip, so what the auxiliary loss teaches is in the action from the first steps.
@@ -141,6 +169,8 @@ class MiniVLA(nn.Module):
         """The auxiliary head's object position (B, 3) in meters, read from the keypoints of the tokens."""
         if self.object_head is None:
             raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
+        if isinstance(self.object_head, ObjectAttentionHead):
+            return self.object_head(patch_tokens)
         return self.object_head(self.keypoints(patch_tokens).flatten(1))
 
     def decode_actions(
@@ -162,7 +192,7 @@ class MiniVLA(nn.Module):
             keypoints = self.keypoints(patch_tokens)  # (B, K, 2) expected (row, col)
             parts.insert(2, self.keypoint_proj(keypoints) + self.keypoint_embed)
         if located is None and (self.object_skip is not None or self.object_token is not None):
-            located = self.object_head(keypoints.flatten(1))
+            located = self.locate_object(patch_tokens)
         if self.object_token is not None:
             parts.insert(-1, self.object_token(located * OBJECT_TOKEN_SCALE).unsqueeze(1))
         memory = torch.cat(parts, dim=1)  # (B, L + N (+ K) + 1, d)
