@@ -62,9 +62,8 @@ def load_frames(repo_id: str, root: str, task: str) -> tuple[np.ndarray, np.ndar
     tasks = dataset.meta.tasks
     if task not in tasks.index:
         raise SystemExit(f"privileged_ceiling: task {task!r} not in {root}; its tasks: {list(tasks.index)}")
-    frames = dataset.hf_dataset.with_format("numpy")
-    columns = ["observation.state", "action", "observation.privileged.object_position", "episode_index"]
-    table = {c: np.asarray(frames[c]) for c in [*columns, "task_index"]}
+    columns = ["observation.state", "action", "observation.privileged.object_position", "episode_index", "task_index"]
+    table = dataset.hf_dataset.select_columns(columns).with_format("numpy")[:]  # one batch, not row by row
     keep = table["task_index"].reshape(-1) == int(tasks.loc[task, "task_index"])
     state, action = table["observation.state"][keep], table["action"][keep]
     cup, episode = table["observation.privileged.object_position"][keep], table["episode_index"][keep].reshape(-1)
