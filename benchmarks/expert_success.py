@@ -43,7 +43,13 @@ def speed_grid(env_type: str) -> list[float]:
 
 
 def run_cell(
-    env_type: str, regime: str, speed: float, episodes: int, noise_m: float = 0.0, noise_tau_s: float = 0.5
+    env_type: str,
+    regime: str,
+    speed: float,
+    episodes: int,
+    noise_m: float = 0.0,
+    noise_tau_s: float = 0.5,
+    noise_reach_s: float | None = None,
 ) -> dict:
     from lerobot.envs.configs import EnvConfig
 
@@ -56,7 +62,7 @@ def run_cell(
     start, successes, steps = time.perf_counter(), 0, 0
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
-        noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i)
+        noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i, noise_reach_s)
         done = False
         while not done:
             action = noise.perturb(driver.act(observation), driver.execution_noise_scale)
@@ -76,6 +82,7 @@ def run_cell(
         "latency_ms": cfg.latency_ms,
         "action_noise_m": noise_m,
         "action_noise_tau_s": noise_tau_s,
+        "action_noise_reach_s": noise_reach_s,
         "steps": steps,
         "wall_s": time.perf_counter() - start,
     }
@@ -101,8 +108,9 @@ def render_markdown(json_path: Path, md_path: Path) -> None:
 
 
 def cell_key(row: dict) -> str:
-    noise = row.get("action_noise_m", 0.0)
-    return f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}" + (f"|noise{noise:g}" if noise else "")
+    noise, reach = row.get("action_noise_m", 0.0), row.get("action_noise_reach_s")
+    key = f"{row['env']}|{row['regime']}|{row['speed_cm_s']:g}" + (f"|noise{noise:g}" if noise else "")
+    return key + (f"|reach{reach:g}s" if noise and reach is not None else "")
 
 
 def main() -> None:
@@ -114,6 +122,9 @@ def main() -> None:
     parser.add_argument("--speeds", type=float, nargs="*", default=None, help="speeds to run (default: the grid)")
     parser.add_argument("--action_noise_m", type=float, default=0.0, help="DART execution noise std (m)")
     parser.add_argument("--action_noise_tau_s", type=float, default=0.5)
+    parser.add_argument(
+        "--action_noise_reach_s", type=float, default=None, help="noise only for the first seconds (default: always)"
+    )
     parser.add_argument("--fresh", action="store_true")
     parser.add_argument("--markdown", default=None, help="only render the JSON's table into this markdown file")
     args = parser.parse_args()
@@ -136,14 +147,25 @@ def main() -> None:
 
     def key(cell: tuple[str, str, float]) -> str:
         return cell_key(
-            {"env": cell[0], "regime": cell[1], "speed_cm_s": cell[2], "action_noise_m": args.action_noise_m}
+            {
+                "env": cell[0],
+                "regime": cell[1],
+                "speed_cm_s": cell[2],
+                "action_noise_m": args.action_noise_m,
+                "action_noise_reach_s": args.action_noise_reach_s,
+            }
         )
 
     todo = [c for c in cells if key(c) not in done or done[key(c)]["episodes"] != args.episodes]
     print(f"{len(cells)} cells, {len(todo)} to run, {args.episodes} episodes each")
     out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(run_cell, *c, args.episodes, args.action_noise_m, args.action_noise_tau_s) for c in todo]
+        futures = [
+            pool.submit(
+                run_cell, *c, args.episodes, args.action_noise_m, args.action_noise_tau_s, args.action_noise_reach_s
+            )
+            for c in todo
+        ]
         for future in as_completed(futures):
             row = future.result()
             done[cell_key(row)] = row

@@ -46,3 +46,18 @@ def test_pick_expert_fades_the_noise_out_for_the_grasp():
     assert closing and max(closing) == 0.0
     assert min(s for s, p in zip(scales, phases, strict=True) if p is Phase.DESCEND) < 0.3  # low: little noise
     env.close()
+
+
+def test_reach_window_keeps_the_stream_then_ramps_it_to_zero():
+    action = np.array([0.5, 0.0, 0.3, 0.1, 1.0], np.float32)
+    dt = 1 / 30
+    always, reach = ExecutionNoise(0.02, 0.5, dt, 5), ExecutionNoise(0.02, 0.5, dt, 5, reach_s=1.0)
+    full = np.stack([always.perturb(action) for _ in range(90)])[:, :3] - action[:3]
+    windowed = np.stack([reach.perturb(action) for _ in range(90)])[:, :3] - action[:3]
+    np.testing.assert_array_equal(windowed[:31], full[:31])  # the same offsets during the first second
+    ramp = windowed[31:46] / full[31:46]  # then a linear fade over 0.5 s ...
+    assert np.all(np.diff(ramp[:, 0]) < 0) and 0.9 < ramp[0, 0] < 1.0
+    np.testing.assert_allclose(ramp, ramp[:, :1].repeat(3, 1), atol=1e-4)  # ... the same on x, y, z
+    np.testing.assert_array_equal(windowed[47:], 0.0)  # ... and no noise after it
+    with pytest.raises(ValueError, match="reach time"):
+        ExecutionNoise(0.01, 0.5, dt, 3, reach_s=-1.0)

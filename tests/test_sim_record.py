@@ -82,8 +82,15 @@ def test_dart_noise_moves_the_arm_but_labels_stay_the_experts(tmp_path):
     resumed.keep_failed = True
     with pytest.raises(ValueError, match="execution noise"):
         record(resumed)
+    resumed.action_noise_m, resumed.action_noise_reach_s = 0.03, 1.0  # the same noise, but only during the reach
+    with pytest.raises(ValueError, match="execution noise"):
+        record(resumed)
     with pytest.raises(ValueError, match="action_noise_m"):
         SimRecordConfig(env=DynConveyorEnvConfig(), dataset=SimDatasetConfig(repo_id="local/x"), action_noise_m=-1.0)
+    with pytest.raises(ValueError, match="action_noise_reach_s"):
+        SimRecordConfig(
+            env=DynConveyorEnvConfig(), dataset=SimDatasetConfig(repo_id="local/x"), action_noise_reach_s=-1.0
+        )
 
 
 def test_resume_reads_env_fields_added_later_as_their_defaults(tmp_path):

@@ -10,6 +10,12 @@ and then cannot leave (measured for minivla: docs/minivla.md).
 The offset is scaled by the driver's ``execution_noise_scale()`` (1 far from the object, fading to 0
 as the hand reaches grasp height, 0 while closing and lifting: see the experts), so the final
 few-millimetre grasp is executed cleanly and the demonstrations still succeed.
+
+With ``reach_s`` set, the offset acts only during the reach: full for the episode's first ``reach_s``
+seconds, then ramped to 0 over ``REACH_RAMP_S``. The hand then wanders centimetres off the object on its
+way, and the expert, noise-free from then on, re-centres and grasps. Noise that lasts (measured: 3 cm with
+the fade above keeps the expert only 15-20% of static episodes, since it descends only with the hand within
+8 mm of the cup) spoils the grasp instead (docs/minivla.md, "Privileged ceiling").
 """
 
 import math
@@ -17,15 +23,22 @@ from collections.abc import Callable
 
 import numpy as np
 
+REACH_RAMP_S = 0.5  # after reach_s, the offset fades to 0 over this long (no step in the executed target)
+
 
 class ExecutionNoise:
     """One episode's offset stream: reproducible from the episode's seed (so a resumed recording
     and a benchmark see the same noise)."""
 
-    def __init__(self, std_m: float, tau_s: float, control_dt: float, seed: int) -> None:
+    def __init__(self, std_m: float, tau_s: float, control_dt: float, seed: int, reach_s: float | None = None) -> None:
         if std_m < 0 or tau_s <= 0:
             raise ValueError(f"execution noise std {std_m} must be >= 0 and its correlation time {tau_s} > 0")
+        if reach_s is not None and reach_s < 0:
+            raise ValueError(f"execution noise reach time {reach_s} s must be >= 0 (None: the whole episode)")
         self.std_m = std_m
+        self.reach_s = reach_s
+        self._dt = control_dt
+        self._elapsed_s = 0.0
         self._keep = math.exp(-control_dt / tau_s)
         self._rng = np.random.default_rng([seed, 7919])
         self.offset = self._rng.normal(0.0, std_m, 3) if std_m > 0 else np.zeros(3)
@@ -36,6 +49,14 @@ class ExecutionNoise:
         if self.std_m == 0:
             return action
         self.offset = self._keep * self.offset + math.sqrt(1.0 - self._keep**2) * self._rng.normal(0.0, self.std_m, 3)
+        window = self.window_scale()
+        self._elapsed_s += self._dt
         executed = action.copy()
-        executed[:3] = executed[:3] + (1.0 if scale is None else scale()) * self.offset
+        executed[:3] = executed[:3] + window * (1.0 if scale is None else scale()) * self.offset
         return executed
+
+    def window_scale(self) -> float:
+        """1 during the reach window (or always, without ``reach_s``), then a linear ramp to 0."""
+        if self.reach_s is None or self._elapsed_s <= self.reach_s:
+            return 1.0
+        return max(0.0, 1.0 - (self._elapsed_s - self.reach_s) / REACH_RAMP_S)

@@ -83,6 +83,9 @@ class SimRecordConfig:
         so the grasp itself is executed cleanly. 0: no noise.
     action_noise_tau_s: correlation time of that offset (an Ornstein-Uhlenbeck process, reseeded per
         episode from the episode's seed).
+    action_noise_reach_s: the offset acts only for the episode's first this many seconds (then fades to 0
+        over 0.5 s): the hand wanders off the object during the reach and the expert re-centres before it
+        descends. None: the whole episode.
     checkpoint_every: kept episodes between durable checkpoints (the dataset finalized and reopened):
         a recording killed outright loses at most these many episodes, recorded again on resume.
     """
@@ -97,6 +100,7 @@ class SimRecordConfig:
     resume: bool = False
     action_noise_m: float = 0.0
     action_noise_tau_s: float = 0.5
+    action_noise_reach_s: float | None = None
     checkpoint_every: int = 10
 
     def __post_init__(self) -> None:
@@ -118,6 +122,10 @@ class SimRecordConfig:
             raise ValueError(
                 f"--action_noise_m={self.action_noise_m} must be >= 0 and --action_noise_tau_s="
                 f"{self.action_noise_tau_s} > 0"
+            )
+        if self.action_noise_reach_s is not None and self.action_noise_reach_s < 0:
+            raise ValueError(
+                f"--action_noise_reach_s={self.action_noise_reach_s} must be >= 0 (omit it: whole episode)"
             )
         if self.checkpoint_every <= 0:
             raise ValueError(f"--checkpoint_every={self.checkpoint_every} must be a positive number of episodes")
@@ -165,6 +173,8 @@ class RecordingState:
         self.env["type"] = cfg.env.type
         self._env_defaults = {f.name: f.default for f in fields(cfg.env) if f.default is not MISSING}
         self.action_noise = {"std_m": cfg.action_noise_m, "tau_s": cfg.action_noise_tau_s}
+        if cfg.action_noise_reach_s is not None:  # absent in recordings from before the option
+            self.action_noise["reach_s"] = cfg.action_noise_reach_s
         self.next_attempt = 0
         self.kept = 0
         self.checkpoint: dict | None = None
@@ -186,11 +196,16 @@ class RecordingState:
             )
         recorded_noise = saved.get("action_noise", {"std_m": 0.0, "tau_s": 0.5})
         if recorded_noise["std_m"] != self.action_noise["std_m"] or (
-            self.action_noise["std_m"] > 0 and recorded_noise["tau_s"] != self.action_noise["tau_s"]
+            self.action_noise["std_m"] > 0
+            and (
+                recorded_noise["tau_s"] != self.action_noise["tau_s"]
+                or recorded_noise.get("reach_s") != self.action_noise.get("reach_s")
+            )
         ):
             raise ValueError(
                 f"--resume with other execution noise than the recording's: recorded {recorded_noise}, requested "
-                f"{self.action_noise}. Pass the same --action_noise_m/--action_noise_tau_s, or record a new dataset."
+                f"{self.action_noise}. Pass the same --action_noise_m/--action_noise_tau_s/--action_noise_reach_s, or "
+                "record a new dataset."
             )
         self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
         self.checkpoint = saved.get("checkpoint")
@@ -294,6 +309,7 @@ def record_episode(
     with_flow: bool,
     noise_m: float = 0.0,
     noise_tau_s: float = 0.5,
+    noise_reach_s: float | None = None,
 ) -> bool:
     """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded.
 
@@ -303,7 +319,7 @@ def record_episode(
     """
     observation, info = driver.reset(seed)
     env = driver.env
-    noise = ExecutionNoise(noise_m, noise_tau_s, env.control_dt, seed)  # reproducible, resumable
+    noise = ExecutionNoise(noise_m, noise_tau_s, env.control_dt, seed, noise_reach_s)  # reproducible, resumable
     speed = np.array([info["speed_cm_s"]], np.float32)
     done, success = False, False
     while not done:
@@ -349,6 +365,7 @@ def _record(cfg: SimRecordConfig) -> Path:
                 cfg.env.ground_truth_flow,
                 cfg.action_noise_m,
                 cfg.action_noise_tau_s,
+                cfg.action_noise_reach_s,
             )
             state.next_attempt += 1
             if success or cfg.keep_failed:
