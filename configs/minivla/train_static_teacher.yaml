@@ -2,7 +2,8 @@
 # Section 3): the jittered-start recipe (train_static_jitter.yaml, same data) changed where a probe with the
 # true cup position said it must change (docs/minivla.md, "Privileged ceiling"):
 # - the decoder reads the full observation.state (TCP x, y, z, yaw, gripper, joints): a decoder given the true
-#   cup-to-TCP offset grasped 19/20 with it, 13/20 with z, yaw and gripper only;
+#   cup-to-TCP offset grasped 88% +- 4.6 with it, 80% +- 5.7 with z, yaw and gripper only
+#   (benchmarks/privileged_ceiling.py, 50 episodes);
 # - the object head's cup-to-TCP offset is one memory token of the decoder (object_token), and in training the
 #   decoder reads the recorded offset instead (object_teacher_prob: 1): the decoder learns the action as a
 #   sharp function of the offset, the head is trained by its own loss only (object_head_detach), with episode

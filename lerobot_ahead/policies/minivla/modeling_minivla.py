@@ -292,7 +292,8 @@ class MiniVLAPolicy(PreTrainedPolicy):
         patch_tokens = self._patch_tokens(batch)
         # Frames whose target is far from the hand (normalized relative x, y of the chunk's first step) weigh
         # more: they are the few where only the image says where to go (config.reach_loss_weight).
-        reach = 1.0 + self.config.reach_loss_weight * batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
+        reach_size = batch[ACTION][:, 0, :2].norm(dim=-1)  # (B,)
+        reach = 1.0 + self.config.reach_loss_weight * reach_size
         key = self.config.object_position_key
         logs: dict = {}
         object_loss = located = target = tcp = None
@@ -305,9 +306,8 @@ class MiniVLAPolicy(PreTrainedPolicy):
             offset = target - tcp if self.config.object_position_relative else target
             head = self.model.locate_object(patch_tokens)
             object_error = F.l1_loss(head, offset, reduction="none").mean(-1)  # (B,)
-            object_reach = reach
-            if self.config.object_reach_loss_weight is not None:
-                object_reach = 1.0 + self.config.object_reach_loss_weight * batch[ACTION][:, 0, :2].norm(dim=-1)
+            object_weight = self.config.object_reach_loss_weight
+            object_reach = reach if object_weight is None else 1.0 + object_weight * reach_size
             object_loss = 10.0 * (object_error * object_reach).sum() / object_reach.sum()  # decimeters, reach-weighted
             logs["object_l1_dm"] = object_loss.item()
             located = self._decoder_object_input(head, offset)
