@@ -59,9 +59,13 @@ def run_cell(
 
     cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
     driver = ExpertDriver(cfg)
-    start, successes, steps = time.perf_counter(), 0, 0
+    start, successes, steps, late, late_successes = time.perf_counter(), 0, 0, 0, 0
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
+        # The rolling-ball expert's plan is late when no point of the ball's path can be reached
+        # before the ball by its reach-time model (a steep incline at speed: the ball crosses the
+        # board in about a second); the pick experts always have a reachable plan.
+        is_late = getattr(driver.expert, "plan_slack_s", math.inf) < 0.0
         noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i, noise_reach_s)
         done = False
         while not done:
@@ -69,6 +73,8 @@ def run_cell(
             observation, _, terminated, truncated, info = driver.step(action)
             done, steps = terminated or truncated, steps + 1
         successes += bool(info["is_success"])
+        late += is_late
+        late_successes += is_late and bool(info["is_success"])
     driver.close()
     rate = successes / episodes
     return {
@@ -83,9 +89,25 @@ def run_cell(
         "action_noise_m": noise_m,
         "action_noise_tau_s": noise_tau_s,
         "action_noise_reach_s": noise_reach_s,
+        "late_by_reach_model": late,
+        "late_successes": late_successes,
         "steps": steps,
         "wall_s": time.perf_counter() - start,
     }
+
+
+def cell_text(row: dict) -> str:
+    """Success % ± s.e. (n), plus, where the expert's plan was late by its reach model in some episodes,
+    how many and the success over the others."""
+    text = f"{row['pc_success']:.0f} ± {row['stderr']:.1f} (n={row['episodes']})"
+    late = row.get("late_by_reach_model", 0)
+    if late:
+        on_time, wins = row["episodes"] - late, row["successes"] - row["late_successes"]
+        rate = wins / on_time if on_time else 0.0
+        spread = 100 * math.sqrt(rate * (1 - rate) / on_time) if on_time else 0.0
+        text += f"; late {late} ({row['late_successes']} stopped)"
+        text += f"; on time {100 * rate:.0f} ± {spread:.1f} (n={on_time})"
+    return text
 
 
 def render_markdown(json_path: Path, md_path: Path) -> None:
@@ -100,7 +122,7 @@ def render_markdown(json_path: Path, md_path: Path) -> None:
             entries = []
             for g in regimes:
                 r = cells.get((speed, g))
-                entries.append("—" if r is None else f"{r['pc_success']:.0f} ± {r['stderr']:.1f} (n={r['episodes']})")
+                entries.append("—" if r is None else cell_text(r))
             lines.append(f"| {speed:g} | " + " | ".join(entries) + " |")
         lines.append("")
     md_path.write_text("\n".join(lines))

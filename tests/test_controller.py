@@ -72,3 +72,25 @@ def test_gripper_moves_at_the_hand_speed():
     assert widths[0] == pytest.approx(0.08 - 0.001)  # 0.1 m/s for 10 ms
     assert widths[-1] == pytest.approx(0.0)
     assert np.all(np.diff(widths) >= -0.001 - 1e-12)
+
+
+def test_torque_limited_arm_follows_its_reference_through_a_moving_grasp():
+    """The joint-1 / joint-3 swing: near the ready pose the two axes nearly line up, and an IK solution
+    that trades them from step to step is faster than their 87 N m can follow. With the upper-arm roll
+    damped (controller docstring) the measured TCP stays within millimetres of the reference through a
+    whole expert episode on a fast accelerating belt; without it, 3.5-4 cm (measured on this seed)."""
+    from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+    from lerobot_ahead.scripts.drivers import ExpertDriver
+
+    driver = ExpertDriver(DynConveyorEnvConfig(speed_cm_s=25.0, regime="accelerate"))
+    observation, _ = driver.reset(500009)
+    worst, done = 0.0, False
+    while not done:
+        action = driver.act(observation)
+        reference, _ = driver.env.controller.tcp_pose()
+        worst = max(worst, float(np.linalg.norm(reference - driver.env.privileged_state().tcp_position)))
+        observation, _, terminated, truncated, info = driver.step(action)
+        done = terminated or truncated
+    driver.close()
+    assert worst < 0.015
+    assert info["is_success"]

@@ -54,6 +54,9 @@ class BallBlockExpert:
 
     def __init__(self) -> None:
         self.block_point: np.ndarray | None = None
+        # Slack of the chosen blocking point by the reach-time model [s]: negative when no point of
+        # the path can be reached before the ball (the plan is then the least late one).
+        self.plan_slack_s = math.inf
         self._yaw = 0.0
         self._static = False
         self._z_command = 0.0
@@ -63,6 +66,7 @@ class BallBlockExpert:
         self._yaw = grasp_yaw(state.motion_direction)
         speed = float(np.linalg.norm(env.predict_object_position(state.time_s + 0.1) - state.object_position)) / 0.1
         self._static = speed < 1e-3
+        self.plan_slack_s = math.inf
         self._z_command = float(state.object_position[2]) + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
         self.block_point = state.object_position.copy() if self._static else self._plan(env, state)
 
@@ -87,9 +91,11 @@ class BallBlockExpert:
             distance = float(np.linalg.norm(hand_goal - state.tcp_position))
             slack = dt - (state.latency_s + REACH_OVERHEAD_S + REACH_S_PER_M * distance)
             if slack >= SAFETY_S:
+                self.plan_slack_s = slack
                 return ball
             if slack > best_slack:
                 best, best_slack = ball, slack
+        self.plan_slack_s = best_slack
         return best if best is not None else state.object_position.copy()
 
     def act(self, env: DynamicSceneEnv) -> np.ndarray:

@@ -9,7 +9,9 @@ position references the way a Panda's Cartesian motion generator does, so the ar
    end-effector acceleration limit (a trapezoidal-like profile). Yaw gets the same treatment.
 2. Differential IK with `mink` on a robot-only model: a frame task for the TCP (position, and the
    orientation "pointing down, rotated by yaw"), a light posture task that keeps the elbow near the
-   ready pose (7-DoF redundancy), the joint position limits and the datasheet velocity limits as QP
+   ready pose (7-DoF redundancy), joint-velocity damping (heavy on the upper-arm roll, whose axis
+   nearly lines up with the base's: the torque-limited arm cannot follow a solution that trades
+   the two from step to step), the joint position limits and the datasheet velocity limits as QP
    constraints, and the datasheet acceleration limits as a QP bound on the change of joint velocity
    (clipping after the solve instead makes the joint motion disagree with the Cartesian profile
    and overshoot).
@@ -33,6 +35,7 @@ import numpy as np
 from lerobot_ahead.sim.panda import JOINT_NAMES, PANDA_HOME_Q, TCP_SITE, PandaLimits
 from lerobot_ahead.sim.scene_builder import SceneBuilder
 
+UPPER_ARM_ROLL_DAMPING_FACTOR = 10.0  # joint 3's share of the damping cost (see EndEffectorController)
 ROTATION_TCP_DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z axis pointing at the table, yaw = 0
 
 
@@ -103,9 +106,14 @@ class EndEffectorController:
         posture_cost[np.setdiff1d(np.arange(self._model.nv), self._arm_dof_adr)] = 0.0
         self._posture_task = mink.PostureTask(self._model, cost=posture_cost)
         # Joint-velocity damping, light on the wrist roll: yaw comes from joint 7 rather than from
-        # an elbow/shoulder twist whose braking would overshoot the TCP position.
+        # an elbow/shoulder twist whose braking would overshoot the TCP position. Heavy on the upper-arm
+        # roll (joint 3): near the ready pose its axis nearly lines up with the base's (joint 1), and
+        # without it the solution swings between the two from step to step, faster than the 87 N m
+        # those joints have can follow (measured: both saturated, the hand at 24 cm/s against a 31 cm/s
+        # reference while grasping a carried cup).
         damping_cost = np.full(self._model.nv, self.gains.damping_cost)
         damping_cost[self._arm_dof_adr[6]] = self.gains.damping_cost * 0.01
+        damping_cost[self._arm_dof_adr[2]] = self.gains.damping_cost * UPPER_ARM_ROLL_DAMPING_FACTOR
         self._damping_task = mink.DampingTask(self._model, cost=damping_cost)
         self._limits = [
             mink.ConfigurationLimit(self._model),
