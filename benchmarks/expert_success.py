@@ -17,6 +17,8 @@ near the grasp: ``lerobot_ahead/scripts/execution_noise.py``): which noise level
 successful demonstrations.
 """
 
+from __future__ import annotations
+
 import argparse
 import json
 import math
@@ -24,6 +26,10 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from lerobot_ahead.scripts.execution_noise import NoiseSettings
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -47,16 +53,15 @@ def run_cell(
     regime: str,
     speed: float,
     episodes: int,
-    noise_m: float = 0.0,
-    noise_tau_s: float = 0.5,
-    noise_reach_s: float | None = None,
+    noise: NoiseSettings | None = None,
 ) -> dict:
     from lerobot.envs.configs import EnvConfig
 
     import lerobot_ahead  # noqa: F401
     from lerobot_ahead.scripts.drivers import ExpertDriver
-    from lerobot_ahead.scripts.execution_noise import ExecutionNoise
+    from lerobot_ahead.scripts.execution_noise import ExecutionNoise, NoiseSettings
 
+    noise = noise or NoiseSettings()
     cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
     driver = ExpertDriver(cfg)
     start, successes, steps, late, late_successes = time.perf_counter(), 0, 0, 0, 0
@@ -65,16 +70,16 @@ def run_cell(
         # The rolling-ball expert's plan is late when no point of the ball's path can be reached
         # before the ball by its reach-time model (a steep incline at speed: the ball crosses the
         # board in about a second); the pick experts always have a reachable plan.
-        is_late = getattr(driver.expert, "plan_slack_s", math.inf) < 0.0
-        noise = ExecutionNoise(noise_m, noise_tau_s, driver.env.control_dt, SEED_BASE + i, noise_reach_s)
+        is_late = bool(getattr(driver.expert, "plan_slack_s", math.inf) < 0.0)
+        offsets = ExecutionNoise(noise, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
-            action = noise.perturb(driver.act(observation), driver.execution_noise_scale)
+            action = offsets.perturb(driver.act(observation), driver.execution_noise_scale)
             observation, _, terminated, truncated, info = driver.step(action)
             done, steps = terminated or truncated, steps + 1
         successes += bool(info["is_success"])
-        late += is_late
-        late_successes += is_late and bool(info["is_success"])
+        late += int(is_late)
+        late_successes += int(is_late and bool(info["is_success"]))
     driver.close()
     rate = successes / episodes
     return {
@@ -86,9 +91,9 @@ def run_cell(
         "pc_success": 100 * rate,
         "stderr": 100 * math.sqrt(rate * (1 - rate) / episodes),
         "latency_ms": cfg.latency_ms,
-        "action_noise_m": noise_m,
-        "action_noise_tau_s": noise_tau_s,
-        "action_noise_reach_s": noise_reach_s,
+        "action_noise_m": noise.std_m,
+        "action_noise_tau_s": noise.tau_s,
+        "action_noise_reach_s": noise.reach_s,
         "late_by_reach_model": late,
         "late_successes": late_successes,
         "steps": steps,
@@ -155,6 +160,7 @@ def main() -> None:
         return
 
     from lerobot_ahead.envs.scenes import SCENES
+    from lerobot_ahead.scripts.execution_noise import NoiseSettings
 
     out = Path(args.out)
     done = {} if args.fresh or not out.exists() else {cell_key(r): r for r in json.loads(out.read_text())["results"]}
@@ -178,16 +184,12 @@ def main() -> None:
             }
         )
 
+    noise = NoiseSettings(args.action_noise_m, args.action_noise_tau_s, args.action_noise_reach_s)
     todo = [c for c in cells if key(c) not in done or done[key(c)]["episodes"] != args.episodes]
     print(f"{len(cells)} cells, {len(todo)} to run, {args.episodes} episodes each")
     out.parent.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [
-            pool.submit(
-                run_cell, *c, args.episodes, args.action_noise_m, args.action_noise_tau_s, args.action_noise_reach_s
-            )
-            for c in todo
-        ]
+        futures = [pool.submit(run_cell, *c, args.episodes, noise) for c in todo]
         for future in as_completed(futures):
             row = future.result()
             done[cell_key(row)] = row

@@ -67,6 +67,11 @@ def load_frames(repo_id: str, root: str, task: str) -> tuple[np.ndarray, np.ndar
     keep = table["task_index"].reshape(-1) == int(tasks.loc[task, "task_index"])
     state, action = table["observation.state"][keep], table["action"][keep]
     cup, episode = table["observation.privileged.object_position"][keep], table["episode_index"][keep].reshape(-1)
+    return state.astype(np.float32), cup.astype(np.float32), relative_chunks(state, action, episode)
+
+
+def relative_chunks(state: np.ndarray, action: np.ndarray, episode: np.ndarray) -> np.ndarray:
+    """(n, 8 * 5): each frame's next 8 actions, x, y, z, yaw relative to its TCP, gripper absolute."""
     n = len(state)
     ahead = np.minimum(np.arange(n)[:, None] + np.arange(CHUNK)[None], n - 1)
     last = np.zeros(n, dtype=int)  # the chunk is padded with the episode's last action, as LeRobot pads it
@@ -77,7 +82,48 @@ def load_frames(repo_id: str, root: str, task: str) -> tuple[np.ndarray, np.ndar
     chunk = action[ahead].astype(np.float32)
     chunk[..., :3] -= state[:, None, :3]
     chunk[..., 3] = wrap(chunk[..., 3] - state[:, None, 3])
-    return state.astype(np.float32), cup.astype(np.float32), chunk.reshape(n, -1)
+    return chunk.reshape(n, -1)
+
+
+def collect_frames(
+    env_type: str, episodes: int, seed_base: int, jitter_rad: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same arrays as :func:`load_frames`, from the scene's static expert rolled out in this process
+    (no images, so a few hundred episodes take minutes instead of the recorder's hour). As the recorder
+    does, only successful episodes are kept; seeds ``seed_base ..`` (training seeds, never evaluation)."""
+    from lerobot.envs.configs import EnvConfig
+
+    from lerobot_ahead.scripts.drivers import ExpertDriver
+
+    cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=0.0, initial_pose_jitter_rad=jitter_rad)
+    driver = ExpertDriver(cfg)
+    states, actions, cups, episode_ids = [], [], [], []
+    kept, seed = 0, seed_base
+    try:
+        while kept < episodes:
+            observation, _ = driver.reset(seed)
+            seed += 1
+            rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+            done, info = False, {}
+            while not done:
+                action = driver.act(observation)
+                rows.append((observation["agent_pos"], action, driver.env.privileged_state().object_position))
+                observation, _, terminated, truncated, info = driver.step(action)
+                done = terminated or truncated
+            if not info.get("is_success"):
+                continue
+            for state, action, cup in rows:
+                states.append(state)
+                actions.append(action)
+                cups.append(cup)
+                episode_ids.append(kept)
+            kept += 1
+    finally:
+        driver.close()
+    state, action = np.asarray(states, np.float32), np.asarray(actions, np.float32)
+    episode = np.asarray(episode_ids)
+    print(f"collected {kept} successful expert episodes of {seed - seed_base} (seeds {seed_base}..{seed - 1})")
+    return state, np.asarray(cups, np.float32), relative_chunks(state, action, episode)
 
 
 class ClonedDecoder:
@@ -148,6 +194,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dataset.repo_id", dest="repo_id", default="local/static_jitter_4scenes_rel")
     parser.add_argument("--dataset.root", dest="root", default="data/static_jitter_4scenes_rel")
+    parser.add_argument(
+        "--collect",
+        type=int,
+        default=0,
+        help="train on this many successful expert episodes rolled out here instead of the dataset",
+    )
+    parser.add_argument("--collect-seed-base", type=int, default=0)
+    parser.add_argument("--collect-jitter-rad", type=float, default=0.2, help="start-pose jitter of collected episodes")
     parser.add_argument("--env", default="dyn_conveyor")
     parser.add_argument("--inputs", nargs="+", default=list(INPUTS), choices=list(INPUTS))
     parser.add_argument("--bias-cm", nargs="+", type=float, default=[0.0])
@@ -165,7 +219,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.env not in SCENES:
         raise SystemExit(f"privileged_ceiling: unknown --env {args.env!r}; scenes: {sorted(SCENES)}")
     task = SCENES[args.env]().spec.task_description
-    state, cup, chunk = load_frames(args.repo_id, args.root, task)
+    if args.collect > 0:
+        state, cup, chunk = collect_frames(args.env, args.collect, args.collect_seed_base, args.collect_jitter_rad)
+        source = f"collected: {args.collect} expert episodes, seeds {args.collect_seed_base}.."
+        source += f", start-pose jitter {args.collect_jitter_rad} rad"
+    else:
+        state, cup, chunk = load_frames(args.repo_id, args.root, task)
+        source = args.root
     print(f"{args.env}: {len(state)} frames of {task!r}", flush=True)
     rows = []
     for name in args.inputs:
@@ -190,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
                 "train_seed": args.seed,
                 "final_train_l1": decoder.final_l1,
                 "frames": len(state),
-                "dataset": args.root,
+                "dataset": source,
                 "wall_s": time.perf_counter() - start,
             }
             rows.append(row)

@@ -1,6 +1,7 @@
 # Shared steps of the embedded VLA's static-scene data scripts (docs/minivla.md; paper Section 3: the VLA
 # is trained on static scenes only). Sourced by scripts/make_static_vla_*.sh, not run on its own.
-scenes=(dyn_conveyor dyn_beam dyn_pole_push dyn_rolling_ball)
+# STATIC_VLA_SCENES="dyn_conveyor" (space-separated) limits a script to some scenes (default: all four).
+read -ra scenes <<< "${STATIC_VLA_SCENES:-dyn_conveyor dyn_beam dyn_pole_push dyn_rolling_ball}"
 
 # record_static VARIANT SCENE EPISODES SEED [extra lerobot-ahead-sim-record args...]
 # Records the scene's static expert (configs/sim_record/<scene>_static_expert.yaml) into
@@ -21,9 +22,11 @@ in_pairs() {
   local i first second
   for ((i = 0; i < ${#scenes[@]}; i += 2)); do
     "$1" "${scenes[i]}" & first=$!
-    "$1" "${scenes[i + 1]}" & second=$!
+    if ((i + 1 < ${#scenes[@]})); then "$1" "${scenes[i + 1]}" & second=$!; else second=""; fi
     wait "$first" || { echo "$1 ${scenes[i]} failed (its log is above)" >&2; exit 1; }
-    wait "$second" || { echo "$1 ${scenes[i + 1]} failed (its log is above)" >&2; exit 1; }
+    if [ -n "$second" ]; then
+      wait "$second" || { echo "$1 ${scenes[i + 1]} failed (its log is above)" >&2; exit 1; }
+    fi
   done
 }
 

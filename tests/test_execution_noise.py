@@ -7,12 +7,12 @@ import pytest
 import lerobot_ahead  # noqa: F401
 from lerobot_ahead.envs.configs import DynConveyorEnvConfig
 from lerobot_ahead.experts.pick_expert import Phase, PickExpert
-from lerobot_ahead.scripts.execution_noise import ExecutionNoise
+from lerobot_ahead.scripts.execution_noise import ExecutionNoise, NoiseSettings
 
 
 def test_offset_stream_is_the_seeds_and_scaled_only_on_xyz():
     action = np.array([0.5, 0.0, 0.3, 0.1, 1.0], np.float32)
-    a, b, c = (ExecutionNoise(0.01, 0.5, 1 / 30, seed) for seed in (3, 3, 4))
+    a, b, c = (ExecutionNoise(NoiseSettings(0.01, 0.5), 1 / 30, seed) for seed in (3, 3, 4))
     runs = [np.stack([n.perturb(action) for _ in range(90)]) for n in (a, b, c)]
     np.testing.assert_array_equal(runs[0], runs[1])
     assert not np.allclose(runs[0], runs[2])
@@ -21,11 +21,11 @@ def test_offset_stream_is_the_seeds_and_scaled_only_on_xyz():
     assert 0.002 < offsets.std() < 0.03  # ~1 cm std
     lag1 = np.mean([np.corrcoef(offsets[:-1, k], offsets[1:, k])[0, 1] for k in range(3)])
     assert lag1 > 0.8  # an OU process with tau 0.5 s at 30 Hz: exp(-1/15) = 0.94
-    half = ExecutionNoise(0.01, 0.5, 1 / 30, 3)
+    half = ExecutionNoise(NoiseSettings(0.01, 0.5), 1 / 30, 3)
     np.testing.assert_allclose(half.perturb(action, lambda: 0.5)[:3] - action[:3], 0.5 * offsets[0], atol=1e-6)
-    assert ExecutionNoise(0.0, 0.5, 1 / 30, 3).perturb(action) is action
+    assert ExecutionNoise(NoiseSettings(), 1 / 30, 3).perturb(action) is action
     with pytest.raises(ValueError, match="correlation time"):
-        ExecutionNoise(0.01, 0.0, 1 / 30, 3)
+        NoiseSettings(0.01, 0.0)
 
 
 def test_pick_expert_fades_the_noise_out_for_the_grasp():
@@ -51,7 +51,7 @@ def test_pick_expert_fades_the_noise_out_for_the_grasp():
 def test_reach_window_keeps_the_stream_then_ramps_it_to_zero():
     action = np.array([0.5, 0.0, 0.3, 0.1, 1.0], np.float32)
     dt = 1 / 30
-    always, reach = ExecutionNoise(0.02, 0.5, dt, 5), ExecutionNoise(0.02, 0.5, dt, 5, reach_s=1.0)
+    always, reach = ExecutionNoise(NoiseSettings(0.02), dt, 5), ExecutionNoise(NoiseSettings(0.02, reach_s=1.0), dt, 5)
     full = np.stack([always.perturb(action) for _ in range(90)])[:, :3] - action[:3]
     windowed = np.stack([reach.perturb(action) for _ in range(90)])[:, :3] - action[:3]
     np.testing.assert_array_equal(windowed[:31], full[:31])  # the same offsets during the first second
@@ -60,4 +60,4 @@ def test_reach_window_keeps_the_stream_then_ramps_it_to_zero():
     np.testing.assert_allclose(ramp, ramp[:, :1].repeat(3, 1), atol=1e-4)  # ... the same on x, y, z
     np.testing.assert_array_equal(windowed[47:], 0.0)  # ... and no noise after it
     with pytest.raises(ValueError, match="reach time"):
-        ExecutionNoise(0.01, 0.5, dt, 3, reach_s=-1.0)
+        NoiseSettings(0.01, reach_s=-1.0)

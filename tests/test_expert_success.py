@@ -1,5 +1,6 @@
 """benchmarks/expert_success.py: one tiny cell per kind of expert, and the table's late-plan accounting."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -29,6 +30,7 @@ def test_cell_text_reports_late_plans_and_the_success_over_the_others():
 )
 def test_run_cell_counts_successes_and_late_plans(env, regime, speed):
     row = expert_success.run_cell(env, regime, speed, 2)
+    json.dumps(row)  # the benchmark writes its rows to JSON after every cell
     assert row["episodes"] == 2 and 0 <= row["successes"] <= 2
     assert 0 <= row["late_successes"] <= row["late_by_reach_model"] <= 2
     if env == "dyn_beam":  # a pick expert always has a plan it can reach

@@ -416,3 +416,51 @@ def test_attention_object_head_reads_the_tokens_without_keypoints(tmp_path):
     assert not torch.allclose(policy.predict_action_chunk(b), spliced)
     with pytest.raises(ValueError, match="object_head_type"):
         tiny_config(object_head_type="mlp")
+
+
+def test_voting_head_places_points_inside_patches_and_learns_the_projections(tmp_path):
+    """object_head_type=votes: a token's vote is relative to its own patch centre, so with every score on one
+    patch the voted point is that centre plus the token's vote; trained on the projections it moves towards
+    them, and the splice identity still holds."""
+    from lerobot_ahead.policies.minivla.modeling_minivla import ObjectVotingHead
+
+    config = _with_inputs(features_with_object_target())
+    for name, value in {**CELL_CAMERA, "object_head_type": "votes", "n_keypoints": 0, "object_token": True}.items():
+        setattr(config, name, value)
+    config.dropout = 0.0
+    config.__post_init__()
+    stats = {OBS_STATE: {"mean": torch.full((12,), 0.3), "std": torch.full((12,), 0.2)}}
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config, dataset_stats=stats)
+    head = policy.model.object_head
+    assert isinstance(head, ObjectVotingHead)
+    tokens = torch.randn(1, 196, config.dim_model)
+    with torch.no_grad():
+        head.score.weight.zero_()
+        head.score.bias.zero_()
+        head.vote.weight.zero_()
+        head.vote.bias.copy_(torch.tensor([0.25, -0.5, 0.0, 0.0]))
+        uniform = head.points(tokens)  # every token votes 0.25 / -0.5 from its centre: the grid's mean, shifted
+    torch.testing.assert_close(uniform, torch.tensor([[[6.75, 6.0], [6.5, 6.5]]]))
+    b = batch(seed=7)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.12]])
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config, dataset_stats=stats)
+    _, info = policy.eval().forward(b)
+    assert {"vote_object_l1_patches", "vote_tcp_l1_patches", "kp_object_ce"} <= info.keys()
+    optimizer = torch.optim.Adam(policy.parameters(), lr=3e-3)
+    policy.train()
+    for _ in range(30):
+        optimizer.zero_grad()
+        policy.forward(b)[0].backward()
+        optimizer.step()
+    _, after = policy.eval().forward(b)
+    assert after["vote_object_l1_patches"] < info["vote_object_l1_patches"] / 2
+    policy.save_pretrained(tmp_path)
+    backbone = MiniVLABackbone.from_pretrained(str(tmp_path))
+    tokens = backbone.encode_patches(backbone.preprocess_images(b[IMAGE]))
+    spliced = backbone.decode_actions(tokens, backbone.encode_instruction(b["task"]), b[OBS_STATE])
+    assert torch.equal(spliced, policy.predict_action_chunk(b))
+    with pytest.raises(ValueError, match="object_head_type=votes"):
+        tiny_config(object_head_type="votes", object_position_key=OBJECT_KEY)

@@ -79,3 +79,13 @@ def test_main_writes_one_record_per_input_and_bias(recorded, tmp_path):
     (row,) = result["results"]
     assert (row["inputs"], row["bias_cm"], row["episodes"], row["seed_base"]) == ("joints", 0.0, 1, 100000)
     assert row["successes"] in (0, 1) and "privileged_ceiling.py" in result["meta"]["command"]
+
+
+def test_collect_frames_rolls_out_the_static_expert_and_keeps_its_successful_episodes():
+    state, cup, chunk = privileged_ceiling.collect_frames("dyn_conveyor", 1, 0, 0.0)
+    n = len(state)
+    assert state.shape == (n, 12) and cup.shape == (n, 3) and chunk.shape == (n, privileged_ceiling.CHUNK * 5)
+    assert np.isfinite(chunk).all()
+    np.testing.assert_allclose(cup[0], cup[n // 4], atol=1e-3)  # a static cup: still until the hand takes it
+    gripper = chunk.reshape(n, privileged_ceiling.CHUNK, 5)[:, 0, 4]
+    assert gripper[0] == 0.0 and gripper[-1] == 1.0  # opens to reach, ends holding the lifted cup

@@ -20,28 +20,46 @@ the fade above keeps the expert only 15-20% of static episodes, since it descend
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 REACH_RAMP_S = 0.5  # after reach_s, the offset fades to 0 over this long (no step in the executed target)
 
 
+@dataclass(frozen=True)
+class NoiseSettings:
+    """A recording's (or a benchmark cell's) execution noise: the offset's stationary std ``std_m`` [m] (0: no
+    noise), its correlation time ``tau_s`` [s], and the reach window ``reach_s`` [s] (None: the whole episode)."""
+
+    std_m: float = 0.0
+    tau_s: float = 0.5
+    reach_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.std_m < 0 or self.tau_s <= 0:
+            raise ValueError(f"execution noise std {self.std_m} must be >= 0 and its correlation time {self.tau_s} > 0")
+        if self.reach_s is not None and self.reach_s < 0:
+            raise ValueError(f"execution noise reach time {self.reach_s} s must be >= 0 (None: the whole episode)")
+
+    def as_record(self) -> dict:
+        """What a recording's state file keeps (``reach_s`` only when set: older recordings lack it)."""
+        record = {"std_m": self.std_m, "tau_s": self.tau_s}
+        return record if self.reach_s is None else {**record, "reach_s": self.reach_s}
+
+
 class ExecutionNoise:
     """One episode's offset stream: reproducible from the episode's seed (so a resumed recording
     and a benchmark see the same noise)."""
 
-    def __init__(self, std_m: float, tau_s: float, control_dt: float, seed: int, reach_s: float | None = None) -> None:
-        if std_m < 0 or tau_s <= 0:
-            raise ValueError(f"execution noise std {std_m} must be >= 0 and its correlation time {tau_s} > 0")
-        if reach_s is not None and reach_s < 0:
-            raise ValueError(f"execution noise reach time {reach_s} s must be >= 0 (None: the whole episode)")
-        self.std_m = std_m
-        self.reach_s = reach_s
+    def __init__(self, settings: NoiseSettings, control_dt: float, seed: int) -> None:
+        self.std_m = settings.std_m
+        self.reach_s = settings.reach_s
         self._dt = control_dt
         self._elapsed_s = 0.0
-        self._keep = math.exp(-control_dt / tau_s)
+        self._keep = math.exp(-control_dt / settings.tau_s)
         self._rng = np.random.default_rng([seed, 7919])
-        self.offset = self._rng.normal(0.0, std_m, 3) if std_m > 0 else np.zeros(3)
+        self.offset = self._rng.normal(0.0, self.std_m, 3) if self.std_m > 0 else np.zeros(3)
 
     def perturb(self, action: np.ndarray, scale: Callable[[], float] | None = None) -> np.ndarray:
         """The action to execute: ``action`` with the next offset added to x, y, z, times ``scale()``

@@ -44,7 +44,7 @@ from tqdm import tqdm
 
 from lerobot_ahead.envs.configs import CAMERA_KEY, DynamicSceneEnvConfig
 from lerobot_ahead.scripts.drivers import EpisodeDriver, make_driver
-from lerobot_ahead.scripts.execution_noise import ExecutionNoise
+from lerobot_ahead.scripts.execution_noise import ExecutionNoise, NoiseSettings
 from lerobot_ahead.scripts.recording_checkpoint import roll_back, take_checkpoint
 
 STATE_FILE = "meta/lerobot_ahead_recording.json"
@@ -127,6 +127,11 @@ class SimRecordConfig:
             raise ValueError(
                 f"--action_noise_reach_s={self.action_noise_reach_s} must be >= 0 (omit it: whole episode)"
             )
+
+    @property
+    def noise(self) -> NoiseSettings:
+        """The --action_noise_* flags as one value (validated above with the flags' names)."""
+        return NoiseSettings(self.action_noise_m, self.action_noise_tau_s, self.action_noise_reach_s)
         if self.checkpoint_every <= 0:
             raise ValueError(f"--checkpoint_every={self.checkpoint_every} must be a positive number of episodes")
         if self.max_attempts < 0:
@@ -172,9 +177,7 @@ class RecordingState:
         self.env = {k: v for k, v in asdict(cfg.env).items() if k not in ("features", "features_map")}
         self.env["type"] = cfg.env.type
         self._env_defaults = {f.name: f.default for f in fields(cfg.env) if f.default is not MISSING}
-        self.action_noise = {"std_m": cfg.action_noise_m, "tau_s": cfg.action_noise_tau_s}
-        if cfg.action_noise_reach_s is not None:  # absent in recordings from before the option
-            self.action_noise["reach_s"] = cfg.action_noise_reach_s
+        self.action_noise = cfg.noise.as_record()
         self.next_attempt = 0
         self.kept = 0
         self.checkpoint: dict | None = None
@@ -307,19 +310,17 @@ def record_episode(
     dataset: LeRobotDataset,
     seed: int,
     with_flow: bool,
-    noise_m: float = 0.0,
-    noise_tau_s: float = 0.5,
-    noise_reach_s: float | None = None,
+    noise: NoiseSettings | None = None,
 ) -> bool:
     """Run one episode, buffer its frames into ``dataset``; returns whether it succeeded.
 
-    With ``noise_m > 0`` the env executes the action plus an Ornstein-Uhlenbeck offset on x, y, z
-    (stationary std ``noise_m``, correlation time ``noise_tau_s``, faded by the driver near the grasp:
-    :mod:`lerobot_ahead.scripts.execution_noise`); the recorded label is the clean action.
+    With ``noise.std_m > 0`` the env executes the action plus an Ornstein-Uhlenbeck offset on x, y, z
+    (faded by the driver near the grasp: :mod:`lerobot_ahead.scripts.execution_noise`); the recorded label
+    is the clean action.
     """
     observation, info = driver.reset(seed)
     env = driver.env
-    noise = ExecutionNoise(noise_m, noise_tau_s, env.control_dt, seed, noise_reach_s)  # reproducible, resumable
+    offsets = ExecutionNoise(noise or NoiseSettings(), env.control_dt, seed)  # reproducible, resumable
     speed = np.array([info["speed_cm_s"]], np.float32)
     done, success = False, False
     while not done:
@@ -334,7 +335,7 @@ def record_episode(
         if with_flow:
             frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
         action = driver.act(observation)
-        executed = noise.perturb(action, driver.execution_noise_scale)
+        executed = offsets.perturb(action, driver.execution_noise_scale)
         observation, _, terminated, truncated, info = driver.step(executed)
         success = bool(info["is_success"])
         done = terminated or truncated
@@ -363,9 +364,7 @@ def _record(cfg: SimRecordConfig) -> Path:
                 dataset,
                 cfg.seed + state.next_attempt,
                 cfg.env.ground_truth_flow,
-                cfg.action_noise_m,
-                cfg.action_noise_tau_s,
-                cfg.action_noise_reach_s,
+                cfg.noise,
             )
             state.next_attempt += 1
             if success or cfg.keep_failed:

@@ -73,7 +73,12 @@ class MiniVLAConfig(PreTrainedConfig):
         patch). 0: plain L1.
     object_head_type: "keypoints": the head is an MLP on the spatial-softmax keypoints (shipped checkpoint);
         "attention": a learned query attends over the patch tokens (``ObjectAttentionHead``), which reads
-        where inside a patch the object is (keypoints blur neighbouring patches: docs/minivla.md).
+        where inside a patch the object is (keypoints blur neighbouring patches: docs/minivla.md);
+        "votes": every patch token scores how much of the object and of the TCP it sees and votes for their
+        image positions relative to its own patch centre (``ObjectVotingHead``: CenterNet's heatmap and
+        offset read out as a soft-argmax), and an MLP turns the two voted positions into the 3-vector. The
+        votes are trained on the camera projections, so it needs ``keypoint_camera_position``.
+    vote_loss_weight: weight of the voted positions' L1 (in patches) against the projections ("votes" head).
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
@@ -135,6 +140,7 @@ class MiniVLAConfig(PreTrainedConfig):
     reach_loss_weight: float = 0.0
     object_reach_loss_weight: float | None = None
     object_head_type: str = "keypoints"
+    vote_loss_weight: float = 1.0
     object_token: bool = False
     object_head_detach: bool = False
     object_teacher_prob: float = 0.0
@@ -180,21 +186,35 @@ class MiniVLAConfig(PreTrainedConfig):
                 "--policy.keypoint_camera_position and --policy.keypoint_camera_target go together, 3 numbers each "
                 "(world x, y, z of the camera and of the point it looks at)"
             )
-        if self.keypoint_camera_position is not None and (self.n_keypoints < 2 or self.object_position_key is None):
+        votes = self.object_head_type == "votes"
+        if votes and (self.keypoint_camera_position is None or self.object_position_key is None):
+            raise ValueError(
+                "--policy.object_head_type=votes trains its votes on the camera projections of the object and the "
+                "TCP: set --policy.keypoint_camera_position (and _target, _fovy_deg) and --policy.object_position_key"
+            )
+        if self.vote_loss_weight < 0:
+            raise ValueError(f"--policy.vote_loss_weight={self.vote_loss_weight} must be >= 0")
+        if (
+            self.keypoint_camera_position is not None
+            and not votes
+            and (self.n_keypoints < 2 or self.object_position_key is None)
+        ):
             raise ValueError(
                 "supervised keypoints (--policy.keypoint_camera_position) need --policy.n_keypoints >= 2 and "
                 "--policy.object_position_key (keypoint 0 follows the object, keypoint 1 the TCP)"
             )
         has_object_head = self.object_position_key is not None and (
-            self.n_keypoints > 0 or self.object_head_type == "attention"
+            self.n_keypoints > 0 or self.object_head_type in ("attention", "votes")
         )
         if self.decode_from_object_head and not has_object_head:
             raise ValueError(
                 "--policy.decode_from_object_head=true needs the object head: set --policy.object_position_key "
                 "and --policy.n_keypoints > 0 (or --policy.object_head_type=attention)"
             )
-        if self.object_head_type not in ("keypoints", "attention"):
-            raise ValueError(f"--policy.object_head_type={self.object_head_type!r}: use 'keypoints' or 'attention'")
+        if self.object_head_type not in ("keypoints", "attention", "votes"):
+            raise ValueError(
+                f"--policy.object_head_type={self.object_head_type!r}: use 'keypoints', 'attention' or 'votes'"
+            )
         decoder_reads_head = self.decode_from_object_head or self.object_token
         if self.object_token and not has_object_head:
             raise ValueError(

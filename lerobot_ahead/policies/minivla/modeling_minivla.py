@@ -70,6 +70,50 @@ class ObjectAttentionHead(nn.Module):
         return self.out(self.norm(self.attend(query, patch_tokens)))[:, 0] / OBJECT_TOKEN_SCALE
 
 
+class ObjectVotingHead(nn.Module):
+    """The object's and the TCP's image positions voted by the patch tokens, then the 3-vector from the two.
+
+    Each token scores how much it sees of the object and of the TCP (one logit each, a softmax over the grid)
+    and predicts both points' (row, col) relative to its own patch centre; a point's position is the
+    score-weighted mean of the tokens' votes (CenterNet's heatmap plus sub-cell offset, read out as a
+    soft-argmax, so it stays differentiable and predicted tokens move it). Why: a softmax-weighted mean of
+    patch centres (the keypoints) is pulled towards the neighbouring patches it spreads over, 0.22-0.27
+    patches (2-2.4 cm) at best in training and 0.3-0.4 towards each other with hand and cup side by side
+    (docs/minivla.md), while the decoder needs the cup placed relative to the hand to well under 1 cm
+    (``benchmarks/privileged_ceiling.py``). A vote from the token that holds the cup says where inside the
+    patch it is. An MLP maps the two voted positions (and their difference) to the 3-vector (the cup-to-TCP
+    offset in meters with ``object_position_relative``): the camera geometry, learned.
+    """
+
+    def __init__(self, config: MiniVLAConfig, side: int) -> None:
+        super().__init__()
+        d = config.dim_model
+        rows, cols = torch.meshgrid(torch.arange(side), torch.arange(side), indexing="ij")
+        self.register_buffer("centres", torch.stack([rows, cols], dim=-1).flatten(0, 1).float(), persistent=False)
+        self.half_side = (side - 1) / 2
+        self.norm = nn.LayerNorm(d)
+        self.score = nn.Linear(d, 2)  # object, TCP
+        self.vote = nn.Linear(d, 4)  # (row, col) of each, relative to the token's patch centre, in patches
+        self.readout = nn.Sequential(nn.Linear(6, d), nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 3))
+
+    def logits(self, patch_tokens: Tensor) -> Tensor:
+        """Scores (B, N, 2) of the object and the TCP over the patch tokens, before the softmax over N."""
+        return self.score(self.norm(patch_tokens))
+
+    def points(self, patch_tokens: Tensor) -> Tensor:
+        """Voted (row, col) of the object and the TCP (B, 2, 2), in patches (patch centres integral)."""
+        features = self.norm(patch_tokens)
+        weights = self.score(features).softmax(dim=1)  # (B, N, 2)
+        votes = self.centres[None, :, None, :] + self.vote(features).unflatten(-1, (2, 2))  # (B, N, 2, 2)
+        return torch.einsum("bnk,bnkc->bkc", weights, votes)
+
+    def forward(self, patch_tokens: Tensor) -> Tensor:
+        """Patch tokens (B, N, d) -> (B, 3) in meters."""
+        points = (self.points(patch_tokens) - self.half_side) / self.half_side  # about [-1, 1]
+        features = torch.cat([points.flatten(1), points[:, 0] - points[:, 1]], dim=-1)
+        return self.readout(features) / OBJECT_TOKEN_SCALE
+
+
 class MiniVLA(nn.Module):
     """ViT-style patch encoder + parallel action decoder over [instruction, patches, state]."""
 
@@ -119,6 +163,8 @@ class MiniVLA(nn.Module):
         self.object_head: nn.Module | None = None
         if config.object_position_key is not None and config.object_head_type == "attention":
             self.object_head = ObjectAttentionHead(config)
+        elif config.object_position_key is not None and config.object_head_type == "votes":
+            self.object_head = ObjectVotingHead(config, side)
         elif config.object_position_key is not None and self.n_keypoints:
             self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
         # config.decode_from_object_head: the head's object position (or offset from the TCP) also reaches the action
@@ -169,7 +215,7 @@ class MiniVLA(nn.Module):
         """The auxiliary head's object position (B, 3) in meters, read from the keypoints of the tokens."""
         if self.object_head is None:
             raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
-        if isinstance(self.object_head, ObjectAttentionHead):
+        if isinstance(self.object_head, ObjectAttentionHead | ObjectVotingHead):
             return self.object_head(patch_tokens)
         return self.object_head(self.keypoints(patch_tokens).flatten(1))
 
@@ -321,9 +367,9 @@ class MiniVLAPolicy(PreTrainedPolicy):
             return action_loss, logs
         loss = action_loss + self.config.object_position_loss_weight * object_loss
         if self.model.keypoint_camera is not None:
-            keypoint_loss, keypoint_logs = self._keypoint_loss(patch_tokens, target, tcp)
+            keypoint_loss, vote_loss, keypoint_logs = self._keypoint_loss(patch_tokens, target, tcp)
             logs |= keypoint_logs
-            loss = loss + self.config.keypoint_loss_weight * keypoint_loss
+            loss = loss + self.config.keypoint_loss_weight * keypoint_loss + self.config.vote_loss_weight * vote_loss
         return loss, logs
 
     def _decoder_object_input(self, head: Tensor, offset: Tensor) -> Tensor | None:
@@ -339,21 +385,33 @@ class MiniVLAPolicy(PreTrainedPolicy):
             located = torch.where(use_teacher, teacher, located)
         return located
 
-    def _keypoint_loss(self, patch_tokens: Tensor, object_position: Tensor, tcp: Tensor) -> tuple[Tensor, dict]:
-        """Cross-entropy of keypoints 0 (object) and 1 (TCP) against the patches they project to (config)."""
-        log_p = self.model.keypoint_logits(patch_tokens)[..., :2].log_softmax(dim=1)  # (B, N, 2)
+    def _keypoint_loss(self, patch_tokens: Tensor, object_position: Tensor, tcp: Tensor) -> tuple[Tensor, Tensor, dict]:
+        """Cross-entropy of keypoints 0 (object) and 1 (TCP) against the patches they project to (config); with
+        the voting head, of its two score maps, plus the L1 of its voted positions (``vote_loss_weight``)."""
+        head = self.model.object_head
+        voting = isinstance(head, ObjectVotingHead)
+        logits = head.logits(patch_tokens) if voting else self.model.keypoint_logits(patch_tokens)[..., :2]
+        log_p = logits.log_softmax(dim=1)  # (B, N, 2)
         side = self.model.grid.rows
-        total, logs = patch_tokens.new_zeros(()), {}
-        grid_coords = (self.model.grid_coords + 1) / 2 * (side - 1)  # (N, 2) patch units
+        total, vote_total, logs = patch_tokens.new_zeros(()), patch_tokens.new_zeros(()), {}
+        if voting:
+            located = head.points(patch_tokens)  # (B, 2, 2) patch units
+        else:
+            grid_coords = (self.model.grid_coords + 1) / 2 * (side - 1)  # (N, 2) patch units
+            located = torch.einsum("bnk,nc->bkc", log_p.exp(), grid_coords)
         for k, (name, points) in enumerate((("object", object_position), ("tcp", tcp))):
             centres = self.model.keypoint_camera(points)
             inside = ((centres > -0.5) & (centres < side - 0.5)).all(-1)
+            count = inside.sum().clamp(min=1)
             target = soft_patch_targets(centres, side, self.config.keypoint_target_sigma)
             ce = -(target * log_p[..., k]).sum(-1)
-            ce = (ce * inside).sum() / inside.sum().clamp(min=1)
-            expected = torch.einsum("bn,nc->bc", log_p[..., k].exp(), grid_coords)
-            miss = ((expected - centres).norm(dim=-1) * inside).sum() / inside.sum().clamp(min=1)
+            ce = (ce * inside).sum() / count
+            miss = (located[:, k] - centres).norm(dim=-1)
             total = total + ce
+            if voting:
+                vote_l1 = ((located[:, k] - centres).abs().sum(-1) * inside).sum() / count
+                vote_total = vote_total + vote_l1
+                logs[f"vote_{name}_l1_patches"] = vote_l1.item()
             logs[f"kp_{name}_ce"] = ce.item()
-            logs[f"kp_{name}_err_patches"] = miss.item()
-        return total, logs
+            logs[f"kp_{name}_err_patches"] = ((miss * inside).sum() / count).item()
+        return total, vote_total, logs
