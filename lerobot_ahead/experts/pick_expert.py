@@ -9,7 +9,8 @@ So the fingers close only once the hand rides along with the cup, centred on it:
    earliest one the hand can reach and settle at before the cup gets there, and wait there; as
    the cup comes within ``MERGE_S / 2`` of it, accelerate smoothly to the cup's speed so that hand
    and cup coincide when the merge ends (a relay hand-off: no step in velocity, which this arm
-   follows badly). From then on track the cup. Every target leads the cup by ``latency + 1/k_p``
+   follows badly). From then on track the cup (and go to it once it has stopped: a decelerating cup may
+   come to rest short of the meeting point). Every target leads the cup by ``latency + 1/k_p``
    (``k_p`` the controller's position gain): an action takes effect ``latency`` later and a P
    controller lags a target moving at ``v`` by ``v / k_p``. A slow integral term removes the few mm
    of steady lag that remain (it depends on the arm's posture). A cup that is already past the
@@ -74,6 +75,10 @@ REGRASP_DROP_S = 0.25  # a lifted cup out of the fingers this long counts as dro
 NOISE_FADE_M = 0.05  # DART noise fades to 0 over this height above the grasp (hover is 5.8 cm above it)
 # Reach box of the Panda at grasp heights (base at the origin): radial distance and x range.
 REACH_RADIUS_M = 0.76
+# A cup at rest (a decelerating one that stopped) may be taken a little further out: the arm reaches 0.78 m
+# at grasp heights within 0.3 mm, but hurried grasps out there fail (measured: with 0.78 for moving cups the
+# conveyor at 40 cm/s, accelerating, fell from 100% to 38 of 60). Slow cups on a beam can stop just past 0.76.
+REACH_RADIUS_AT_REST_M = 0.78
 REACH_X_M = (0.28, 0.8)
 WRIST_NEUTRAL_YAW_RAD = math.pi / 4  # TCP yaw with joint 7 at mid-range, arm pointing along +x
 
@@ -100,10 +105,11 @@ def grasp_yaw(motion_direction: np.ndarray, bearing_rad: float = 0.0) -> float:
     return min(candidates, key=lambda y: abs(wrap_angle(y - neutral)))
 
 
-def clamp_to_reach(xy: np.ndarray) -> np.ndarray:
-    """The nearest point of the reach box (x range, radial distance from the base)."""
+def clamp_to_reach(xy: np.ndarray, radius_m: float | None = None) -> np.ndarray:
+    """The nearest point of the reach box (x range, radial distance from the base, REACH_RADIUS_M by default)."""
+    radius = REACH_RADIUS_M if radius_m is None else radius_m
     x = float(np.clip(xy[0], *REACH_X_M))
-    y_max = math.sqrt(max(REACH_RADIUS_M**2 - x * x, 0.0))
+    y_max = math.sqrt(max(radius**2 - x * x, 0.0))
     return np.array([x, float(np.clip(xy[1], -y_max, y_max))])
 
 
@@ -183,6 +189,9 @@ class PickExpert:
     def _tracking_target(self, env: DynamicSceneEnv, state: PrivilegedState) -> np.ndarray:
         """Hand target in xy: the cup ``latency + lag`` ahead, merged from the meeting point."""
         now, cup = state.time_s, state.object_position
+        at_rest = self._cup_speed(env, now) < 1e-3
+        if self.meeting_point is not None and at_rest:
+            self.meeting_point = None  # a decelerating cup that stopped short of the meeting point: go to it
         lead_point = self._ahead(env, cup, now, state.latency_s + self.tracking_lag_s)[:2]
         point = lead_point
         if self.meeting_point is not None:
@@ -195,7 +204,7 @@ class PickExpert:
             self._bias = np.clip(
                 self._bias + CENTRING_GAIN_PER_S * error * env.control_dt, -CENTRING_MAX_M, CENTRING_MAX_M
             )
-        return clamp_to_reach(point + self._bias)
+        return clamp_to_reach(point + self._bias, REACH_RADIUS_AT_REST_M if at_rest else None)
 
     # ------------------------------------------------------------------------------- acting
     def act(self, env: DynamicSceneEnv) -> np.ndarray:
