@@ -5,9 +5,9 @@
 
 Paper: Section 3 (the frozen VLA's perception -> action path). Every ``--every`` control steps it prints the
 TCP, the true cup-to-TCP offset (privileged, for this diagnosis only), the object head's reading of it from
-the patch tokens, keypoints 0 and 1 against the patches the cup and the TCP project to through the
-checkpoint's ``keypoint_camera_*`` (when it has them), and the executed target relative to the TCP and the
-gripper command. The policy runs through the checkpoint's processors exactly as in
+the patch tokens, keypoints 0 and 1 (or the voting head's voted points) against the patches the cup and the
+TCP project to through the checkpoint's ``keypoint_camera_*`` (when it has them), and the executed target
+relative to the TCP and the gripper command. The policy runs through the checkpoint's processors exactly as in
 ``benchmarks/policy_success.py``; use probe seeds (not the evaluation seeds 100000..) for diagnosis.
 """
 
@@ -45,7 +45,9 @@ def trace(args: argparse.Namespace) -> list[dict]:
 
     def reading(tokens, instruction, state, located=None):  # what the decoder is given, recorded on the way
         seen["head"] = model.locate_object(tokens)[0].numpy()
-        if model.n_keypoints >= 2:
+        if hasattr(model.object_head, "points"):  # the voting head: its voted cup and TCP positions
+            seen["keypoints"] = model.object_head.points(tokens)[0].numpy()
+        elif model.n_keypoints >= 2:
             seen["keypoints"] = ((model.keypoints(tokens)[0, :2] + 1) / 2 * (model.grid.rows - 1)).numpy()
         return decode(tokens, instruction, state, located)
 
