@@ -77,7 +77,7 @@ NOISE_FADE_M = 0.05  # DART noise fades to 0 over this height above the grasp (h
 REACH_RADIUS_M = 0.76
 # A cup at rest (a decelerating one that stopped) may be taken a little further out: the arm reaches 0.78 m
 # at grasp heights within 0.3 mm, but hurried grasps out there fail (measured: with 0.78 for moving cups the
-# conveyor at 40 cm/s, accelerating, fell from 100% to 38 of 60). Slow cups on a beam can stop just past 0.76.
+# conveyor at 40 cm/s, accelerating, fell to 38 of 60 from 81 of 100). Slow cups on a beam stop just past 0.76.
 REACH_RADIUS_AT_REST_M = 0.78
 REACH_X_M = (0.28, 0.8)
 WRIST_NEUTRAL_YAW_RAD = math.pi / 4  # TCP yaw with joint 7 at mid-range, arm pointing along +x
