@@ -32,6 +32,7 @@ def trace(args: argparse.Namespace) -> list[dict]:
     from lerobot.envs.utils import preprocess_observation
 
     from lerobot_ahead.envs.factory import make_dynamic_scene_env
+    from lerobot_ahead.policies.minivla.modeling_minivla import ObjectVotingHead
 
     torch.set_num_threads(1)
     cell = {"policy_path": args.policy_path, "n_action_steps_override": None, "device": "cpu"}
@@ -45,7 +46,7 @@ def trace(args: argparse.Namespace) -> list[dict]:
 
     def reading(tokens, instruction, state, located=None):  # what the decoder is given, recorded on the way
         seen["head"] = model.locate_object(tokens)[0].numpy()
-        if hasattr(model.object_head, "points"):  # the voting head: its voted cup and TCP positions
+        if isinstance(model.object_head, ObjectVotingHead):  # its voted cup and TCP positions
             seen["keypoints"] = model.object_head.points(tokens)[0].numpy()
         elif model.n_keypoints >= 2:
             seen["keypoints"] = ((model.keypoints(tokens)[0, :2] + 1) / 2 * (model.grid.rows - 1)).numpy()

@@ -209,7 +209,7 @@ class MiniVLAConfig(PreTrainedConfig):
         if self.decode_from_object_head and not has_object_head:
             raise ValueError(
                 "--policy.decode_from_object_head=true needs the object head: set --policy.object_position_key "
-                "and --policy.n_keypoints > 0 (or --policy.object_head_type=attention)"
+                "and --policy.n_keypoints > 0 (or --policy.object_head_type=attention or votes)"
             )
         if self.object_head_type not in ("keypoints", "attention", "votes"):
             raise ValueError(
@@ -219,7 +219,7 @@ class MiniVLAConfig(PreTrainedConfig):
         if self.object_token and not has_object_head:
             raise ValueError(
                 "--policy.object_token=true needs the object head: set --policy.object_position_key and "
-                "--policy.n_keypoints > 0 (or --policy.object_head_type=attention)"
+                "--policy.n_keypoints > 0 (or --policy.object_head_type=attention or votes)"
             )
         if not 0.0 <= self.object_teacher_prob <= 1.0 or self.object_teacher_noise_m < 0:
             raise ValueError(
