@@ -46,9 +46,10 @@ def probe(args: argparse.Namespace) -> dict:
             batch = {k: v.unsqueeze(0) if isinstance(v, torch.Tensor) else [v] for k, v in item.items()}
             batch.pop("action", None)
             with torch.no_grad():
-                tokens = policy._patch_tokens(preprocess(batch))
+                processed = preprocess(batch)
+                tokens = policy._patch_tokens(processed)
                 points = policy.model.keypoints(tokens)[0]
-                head.append(policy.model.locate_object(tokens)[0].numpy())
+                head.append(policy.model.locate_object(tokens, processed["observation.state"])[0].numpy())
             cup, tcp = item["observation.privileged.object_position"].numpy(), item["observation.state"][:3].numpy()
             if policy.model.keypoint_camera is not None:
                 grid = policy.model.keypoint_camera(torch.tensor(np.stack([cup, tcp]))).numpy()

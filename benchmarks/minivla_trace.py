@@ -45,7 +45,7 @@ def trace(args: argparse.Namespace) -> list[dict]:
     decode = model.decode_actions
 
     def reading(tokens, instruction, state, located=None):  # what the decoder is given, recorded on the way
-        seen["head"] = model.locate_object(tokens)[0].numpy()
+        seen["head"] = model.locate_object(tokens, state)[0].numpy()
         if isinstance(model.object_head, ObjectVotingHead):  # its voted cup and TCP positions
             seen["keypoints"] = model.object_head.points(tokens)[0].numpy()
         elif model.n_keypoints >= 2:

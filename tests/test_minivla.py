@@ -464,3 +464,65 @@ def test_voting_head_places_points_inside_patches_and_learns_the_projections(tmp
     assert torch.equal(spliced, policy.predict_action_chunk(b))
     with pytest.raises(ValueError, match="object_head_type=votes"):
         tiny_config(object_head_type="votes", object_position_key=OBJECT_KEY)
+
+
+def spliced_chunk(policy: MiniVLAPolicy, b: dict, tmp_path) -> torch.Tensor:
+    """The action chunk of ``policy`` saved and reloaded as a frozen backbone, decoded from its own tokens."""
+    policy.save_pretrained(tmp_path)
+    backbone = MiniVLABackbone.from_pretrained(str(tmp_path))
+    tokens = backbone.encode_patches(backbone.preprocess_images(b[IMAGE]))
+    return backbone.decode_actions(tokens, backbone.encode_instruction(b["task"]), b[OBS_STATE])
+
+
+def test_conv_stem_keeps_the_grid_the_splice_identity_and_batch_independence(tmp_path):
+    """patch_stem=conv: four stride-2 convolutions give the same 14x14 grid of 16x16 patches; GroupNorm keeps a
+    token independent of the other images in the batch (the splice identity would break with BatchNorm)."""
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(patch_stem="conv")).eval()
+    b = batch(n=3, seed=9)
+    pixels = policy.model.preprocess_images(b[IMAGE])
+    tokens = policy.model.encode_patches(pixels)
+    assert tokens.shape == (3, 196, 32)
+    torch.testing.assert_close(policy.model.encode_patches(pixels[1:2]), tokens[1:2], rtol=1e-5, atol=1e-5)
+    shifted = pixels.clone()
+    shifted[:, :, :16, :16] = 0.0  # only the top-left patch's pixels change: the stem's 31-px receptive field
+    with torch.no_grad():  # reaches the neighbouring patches' features, no further
+        moved = (policy.model.patch_embed(shifted) - policy.model.patch_embed(pixels))[0].abs().sum(dim=0)
+    assert moved[0, 0] > 0 and moved[1, 1] > 0 and moved[2:].sum() == 0 and moved[:, 2:].sum() == 0
+    assert torch.equal(spliced_chunk(policy, b, tmp_path), policy.predict_action_chunk(b))
+    with pytest.raises(ValueError, match="patch_stem"):
+        tiny_config(patch_stem="resnet")
+    with pytest.raises(ValueError, match="patch_stem=conv"):
+        tiny_config(patch_stem="conv", patch_size=14)
+
+
+def test_state_reading_vote_readout_changes_with_the_state_and_keeps_the_splice_identity(tmp_path):
+    """vote_readout_reads_state: the same image with the hand at another height gives another offset (the
+    readout sees the proprioception), the points themselves stay the tokens'; decoding spliced tokens still
+    equals the policy's own action."""
+    config = _with_inputs(features_with_object_target())
+    votes = {"object_head_type": "votes", "n_keypoints": 0, "object_token": True, "vote_readout_reads_state": True}
+    for name, value in {**CELL_CAMERA, **votes, "decode_from_object_head": True}.items():
+        setattr(config, name, value)
+    config.__post_init__()
+    stats = {OBS_STATE: {"mean": torch.full((12,), 0.3), "std": torch.full((12,), 0.2)}}
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(config, dataset_stats=stats).eval()
+    b = batch(seed=11)
+    tokens = policy._patch_tokens(b)
+    state = b[OBS_STATE]
+    raised = state.clone()
+    raised[:, 2] += 1.0
+    with torch.no_grad():
+        here, there = policy.model.locate_object(tokens, state), policy.model.locate_object(tokens, raised)
+    assert not torch.allclose(here, there)
+    with pytest.raises(ValueError, match="reads the state"):
+        policy.model.locate_object(tokens)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.12]])
+    policy.train().forward(b)[0].backward()
+    assert policy.model.object_head.context_query.grad.abs().sum() > 0
+    policy.eval()
+    assert torch.equal(spliced_chunk(policy, b, tmp_path), policy.predict_action_chunk(b))
+    with pytest.raises(ValueError, match="vote_readout_reads_state"):
+        tiny_config(vote_readout_reads_state=True)

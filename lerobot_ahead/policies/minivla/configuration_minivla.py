@@ -21,6 +21,12 @@ class MiniVLAConfig(PreTrainedConfig):
     """Attributes:
     image_size: square input side (OpenVLA: 224).
     patch_size: ViT patch side (OpenVLA: 16, giving 14x14 = 196 tokens).
+    patch_stem: how pixels become the 196 patch tokens. "linear": one 16x16 stride-16 projection (the
+        original ViT; the shipped checkpoint). "conv": four 3x3 stride-2 convolutions (GroupNorm, GELU) and a
+        1x1 projection, the same 14x14 grid (Xiao et al. 2021, "Early Convolutions Help Transformers See
+        Better"; ViT's own hybrid variant). A static grasp needs the cup located to about 1 cm, 1.2 px at the
+        camera (docs/minivla.md, "Privileged ceiling"); a linear patch projection trained from scratch on a
+        few hundred episodes located it within 3 px.
     dim_model: token width d (OpenVLA's is 4096; 128 keeps CPU training within an hour).
     n_heads, dim_feedforward, n_encoder_layers, n_decoder_layers: transformer sizes.
     chunk_size: actions decoded in parallel per query (OpenVLA-OFT: K = 8).
@@ -79,6 +85,12 @@ class MiniVLAConfig(PreTrainedConfig):
         offset read out as a soft-argmax), and an MLP turns the two voted positions into the 3-vector. The
         votes are trained on the camera projections, so it needs ``keypoint_camera_position``.
     vote_loss_weight: weight of the voted positions' L1 (in patches) against the projections ("votes" head).
+    vote_readout_reads_state: the "votes" head's MLP also reads the normalized ``observation.state`` (the
+        decoder's ``state_dims``) and a context vector attention-pooled from the patch tokens. Two image points
+        fix a 3-D offset only up to the camera ray: with the hand above the cup on the line of sight the two
+        points coincide although the hand is 5 cm short and 8 cm high (traced, docs/minivla.md, "Conv stem");
+        the hand's height from proprioception and the support's height from the image (the belt's side face)
+        resolve it.
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
@@ -113,6 +125,7 @@ class MiniVLAConfig(PreTrainedConfig):
     image_size: int = 224
     patch_size: int = 16
     dim_model: int = 128
+    patch_stem: str = "linear"
     position_embedding: str = "sincos"  # "sincos": learned + fixed 2-D sine-cosine; "learned": learned only
     # Which observation.state dims the decoder reads (None: all). The static-scene config keeps z, yaw and the
     # gripper opening and drops the TCP x, y and the joints: with them the decoder learns to continue the arm's
@@ -141,6 +154,7 @@ class MiniVLAConfig(PreTrainedConfig):
     object_reach_loss_weight: float | None = None
     object_head_type: str = "keypoints"
     vote_loss_weight: float = 1.0
+    vote_readout_reads_state: bool = False
     object_token: bool = False
     object_head_detach: bool = False
     object_teacher_prob: float = 0.0
@@ -168,6 +182,13 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.n_action_steps={self.n_action_steps} must be in [1, chunk_size={self.chunk_size}]"
             )
+        if self.patch_stem not in ("linear", "conv"):
+            raise ValueError(f"--policy.patch_stem={self.patch_stem!r}: use 'linear' or 'conv'")
+        if self.patch_stem == "conv" and self.patch_size != 16:
+            raise ValueError(
+                f"--policy.patch_stem=conv downsamples by 16 (four stride-2 convolutions); "
+                f"--policy.patch_size={self.patch_size} needs --policy.patch_stem=linear"
+            )
         if self.position_embedding not in ("sincos", "learned"):
             raise ValueError(f"--policy.position_embedding={self.position_embedding!r}: use 'sincos' or 'learned'")
         if self.state_dims is not None and (not self.state_dims or min(self.state_dims) < 0):
@@ -191,6 +212,11 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 "--policy.object_head_type=votes trains its votes on the camera projections of the object and the "
                 "TCP: set --policy.keypoint_camera_position (and _target, _fovy_deg) and --policy.object_position_key"
+            )
+        if self.vote_readout_reads_state and not votes:
+            raise ValueError(
+                "--policy.vote_readout_reads_state=true is an option of the voting head: set "
+                "--policy.object_head_type=votes (or leave it false)"
             )
         if self.vote_loss_weight < 0:
             raise ValueError(f"--policy.vote_loss_weight={self.vote_loss_weight} must be >= 0")

@@ -32,6 +32,37 @@ def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
     )
 
 
+CONV_STEM_CHANNELS = (16, 32, 64, 128)
+VOTE_CONTEXT_DIM = 16  # what the voting head's readout pools from the tokens besides the two points
+
+
+class ChannelLayerNorm(nn.LayerNorm):
+    """LayerNorm of a (B, C, H, W) map over C at each position (ConvNeXt's "channels_first" LayerNorm)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return super().forward(x.permute(0, 2, 3, 1)).permute(0, 3, 1, 2)
+
+
+def conv_stem(dim: int) -> nn.Sequential:
+    """Pixels (B, 3, H, W) -> (B, dim, H/16, W/16): four 3x3 stride-2 convolutions, then a 1x1 projection.
+
+    The convolutional stem of Xiao et al. 2021 ("Early Convolutions Help Transformers See Better") in place of
+    ViT's 16x16 patch projection: still one token per 16x16 patch, but each token's features see where
+    inside (and around) its patch the edges are, which a single linear projection trained from scratch
+    learns slowly (``MiniVLAConfig.patch_stem``). Each convolution is normalized over its channels at every
+    position (ConvNeXt's channels-first LayerNorm), not over the batch (BatchNorm would make a token depend
+    on the other images, and break the splice identity) nor over the image (GroupNorm would let every pixel
+    move every token): a token sees its patch and the 31-px window around it.
+    """
+    layers: list[nn.Module] = []
+    in_channels = 3
+    for channels in CONV_STEM_CHANNELS:
+        layers += [nn.Conv2d(in_channels, channels, 3, stride=2, padding=1), ChannelLayerNorm(channels), nn.GELU()]
+        in_channels = channels
+    layers.append(nn.Conv2d(in_channels, dim, kernel_size=1))
+    return nn.Sequential(*layers)
+
+
 def sincos_grid(side: int, dim: int) -> Tensor:
     """Fixed 2-D sine-cosine position embedding ``(side, side, dim)``: half the channels the row, half the column."""
     quarter = dim // 4
@@ -85,7 +116,7 @@ class ObjectVotingHead(nn.Module):
     offset in meters with ``object_position_relative``): the camera geometry, learned.
     """
 
-    def __init__(self, config: MiniVLAConfig, side: int) -> None:
+    def __init__(self, config: MiniVLAConfig, side: int, state_dim: int = 0) -> None:
         super().__init__()
         d = config.dim_model
         rows, cols = torch.meshgrid(torch.arange(side), torch.arange(side), indexing="ij")
@@ -94,7 +125,17 @@ class ObjectVotingHead(nn.Module):
         self.norm = nn.LayerNorm(d)
         self.score = nn.Linear(d, 2)  # object, TCP
         self.vote = nn.Linear(d, 4)  # (row, col) of each, relative to the token's patch centre, in patches
-        self.readout = nn.Sequential(nn.Linear(6, d), nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 3))
+        # config.vote_readout_reads_state: the readout also sees the (normalized) proprioception and a context
+        # vector pooled from the tokens by a learned query (e.g. how high the support is), which fix where along
+        # the camera ray the offset lies.
+        self.reads_state = config.vote_readout_reads_state
+        extra = 0
+        if self.reads_state:
+            self.context_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
+            self.context = nn.MultiheadAttention(d, config.n_heads, batch_first=True)
+            self.context_out = nn.Linear(d, VOTE_CONTEXT_DIM)
+            extra = state_dim + VOTE_CONTEXT_DIM
+        self.readout = nn.Sequential(nn.Linear(6 + extra, d), nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 3))
 
     def logits(self, patch_tokens: Tensor) -> Tensor:
         """Scores (B, N, 2) of the object and the TCP over the patch tokens, before the softmax over N."""
@@ -107,11 +148,17 @@ class ObjectVotingHead(nn.Module):
         votes = self.centres[None, :, None, :] + self.vote(features).unflatten(-1, (2, 2))  # (B, N, 2, 2)
         return torch.einsum("bnk,bnkc->bkc", weights, votes)
 
-    def forward(self, patch_tokens: Tensor) -> Tensor:
-        """Patch tokens (B, N, d) -> (B, 3) in meters."""
+    def forward(self, patch_tokens: Tensor, state: Tensor | None = None) -> Tensor:
+        """Patch tokens (B, N, d) (and, with ``reads_state``, the normalized state (B, S)) -> (B, 3) in meters."""
         points = (self.points(patch_tokens) - self.half_side) / self.half_side  # about [-1, 1]
-        features = torch.cat([points.flatten(1), points[:, 0] - points[:, 1]], dim=-1)
-        return self.readout(features) / OBJECT_TOKEN_SCALE
+        parts = [points.flatten(1), points[:, 0] - points[:, 1]]
+        if self.reads_state:
+            if state is None:
+                raise ValueError("this voting head reads the state (vote_readout_reads_state): pass it")
+            features = self.norm(patch_tokens)
+            pooled, _ = self.context(self.context_query.expand(len(features), -1, -1), features, features)
+            parts += [state, self.context_out(pooled[:, 0])]
+        return self.readout(torch.cat(parts, dim=-1)) / OBJECT_TOKEN_SCALE
 
 
 class MiniVLA(nn.Module):
@@ -121,7 +168,9 @@ class MiniVLA(nn.Module):
         super().__init__()
         d, side = config.dim_model, config.image_size // config.patch_size
         self.grid = PatchGrid(side, side, config.patch_size, (config.image_size, config.image_size))
-        self.patch_embed = nn.Conv2d(3, d, kernel_size=config.patch_size, stride=config.patch_size)
+        self.patch_embed = (
+            conv_stem(d) if config.patch_stem == "conv" else nn.Conv2d(3, d, config.patch_size, config.patch_size)
+        )
         self.row_embed = nn.Parameter(torch.randn(side, 1, d) * 0.02)  # learnable 2-D position embedding
         self.col_embed = nn.Parameter(torch.randn(1, side, d) * 0.02)
         # plus a fixed 2-D sine-cosine embedding (config.position_embedding="sincos"): where a patch is becomes
@@ -164,7 +213,7 @@ class MiniVLA(nn.Module):
         if config.object_position_key is not None and config.object_head_type == "attention":
             self.object_head = ObjectAttentionHead(config)
         elif config.object_position_key is not None and config.object_head_type == "votes":
-            self.object_head = ObjectVotingHead(config, side)
+            self.object_head = ObjectVotingHead(config, side, len(state_dims))
         elif config.object_position_key is not None and self.n_keypoints:
             self.object_head = nn.Sequential(nn.Linear(2 * self.n_keypoints, d), nn.GELU(), nn.Linear(d, 3))
         # config.decode_from_object_head: the head's object position (or offset from the TCP) also reaches the action
@@ -211,13 +260,20 @@ class MiniVLA(nn.Module):
         weights = self.keypoint_logits(patch_tokens).softmax(dim=1)  # (B, N, K)
         return torch.einsum("bnk,nc->bkc", weights, self.grid_coords)
 
-    def locate_object(self, patch_tokens: Tensor) -> Tensor:
-        """The auxiliary head's object position (B, 3) in meters, read from the keypoints of the tokens."""
+    def locate_object(self, patch_tokens: Tensor, state: Tensor | None = None) -> Tensor:
+        """The auxiliary head's object position (B, 3) in meters, read from the patch tokens (a voting head with
+        ``vote_readout_reads_state`` also reads the normalized state (B, S), as the decoder does)."""
         if self.object_head is None:
             raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
-        if isinstance(self.object_head, ObjectAttentionHead | ObjectVotingHead):
+        if isinstance(self.object_head, ObjectVotingHead):
+            return self.object_head(patch_tokens, self._decoder_state(state) if state is not None else None)
+        if isinstance(self.object_head, ObjectAttentionHead):
             return self.object_head(patch_tokens)
         return self.object_head(self.keypoints(patch_tokens).flatten(1))
+
+    def _decoder_state(self, state: Tensor) -> Tensor:
+        """The normalized state dims the decoder (and a state-reading object head) sees: ``config.state_dims``."""
+        return state.index_select(-1, self.state_index)
 
     def decode_actions(
         self, patch_tokens: Tensor, instruction: InstructionEmbedding, state: Tensor, located: Tensor | None = None
@@ -231,14 +287,14 @@ class MiniVLA(nn.Module):
         device = patch_tokens.device
         words = self.instruction_proj(instruction.tokens.to(device)) + self.source_embed.weight[0]
         patches = patch_tokens + self.source_embed.weight[1]
-        proprio = (self.state_proj(state.index_select(-1, self.state_index)) + self.source_embed.weight[2]).unsqueeze(1)
+        proprio = (self.state_proj(self._decoder_state(state)) + self.source_embed.weight[2]).unsqueeze(1)
         parts = [words, patches, proprio]
         keypoints = None
         if self.n_keypoints:
             keypoints = self.keypoints(patch_tokens)  # (B, K, 2) expected (row, col)
             parts.insert(2, self.keypoint_proj(keypoints) + self.keypoint_embed)
         if located is None and (self.object_skip is not None or self.object_token is not None):
-            located = self.locate_object(patch_tokens)
+            located = self.locate_object(patch_tokens, state)
         if self.object_token is not None:
             parts.insert(-1, self.object_token(located * OBJECT_TOKEN_SCALE).unsqueeze(1))
         memory = torch.cat(parts, dim=1)  # (B, L + N (+ K) + 1, d)
@@ -350,7 +406,7 @@ class MiniVLAPolicy(PreTrainedPolicy):
             needs_tcp = self.config.object_position_relative or self.model.keypoint_camera is not None
             tcp = self._raw_tcp(batch[OBS_STATE]) if needs_tcp else None
             offset = target - tcp if self.config.object_position_relative else target
-            head = self.model.locate_object(patch_tokens)
+            head = self.model.locate_object(patch_tokens, batch[OBS_STATE])
             object_error = F.l1_loss(head, offset, reduction="none").mean(-1)  # (B,)
             object_weight = self.config.object_reach_loss_weight
             object_reach = reach if object_weight is None else 1.0 + object_weight * reach_size
