@@ -5,9 +5,12 @@
 # and an MLP turns the two positions into the cup-to-TCP offset the decoder reads as a memory token. The
 # decoder reads the full state: with the true offset and the joints a cloned decoder grasps 100% of static
 # conveyor episodes, with TCP z, yaw and gripper only 74% (benchmarks/privileged_ceiling.py, docs/minivla.md).
-# Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel)
+# The patch tokens come from a convolutional stem (patch_stem: conv; docs/minivla.md, "A convolutional stem"):
+# on the conveyor alone it votes within 0.116 patches at step 950 against 0.18 for the linear stem.
+# Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
 # Run:  lerobot-train --config_path=configs/minivla/train_static_votes.yaml
-# Budget: about 40-50 min on this 2-core CPU (1200 steps, ~2 s/step).
+# Budget: about an hour on this 2-core CPU (2400 steps, ~1.4 s/step); resume an interrupted run with
+#   lerobot-train --config_path=outputs/train/minivla_static_votes/checkpoints/last/pretrained_model/train_config.json --resume=true
 dataset:
   repo_id: local/static_votes_4scenes_rel
   root: data/static_votes_4scenes_rel
@@ -18,6 +21,7 @@ policy:
   chunk_size: 8
   n_action_steps: 1
   dim_model: 128
+  patch_stem: conv
   use_relative_actions: true
   relative_exclude_joints: [gripper]
   state_dims: null
@@ -41,10 +45,10 @@ policy:
   reach_loss_weight: 2.0
   object_reach_loss_weight: 2.0
   scheduler_warmup_steps: 100
-  scheduler_decay_steps: 1200
+  scheduler_decay_steps: 2400
 output_dir: outputs/train/minivla_static_votes
 job_name: minivla_static
-steps: 1200
+steps: 2400
 batch_size: 32
 num_workers: 2
 seed: 1000
