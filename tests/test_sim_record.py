@@ -199,3 +199,56 @@ def test_a_recording_killed_before_checkpoints_existed_is_named(tmp_path):
     (tmp_path / STATE_FILE).write_text(json.dumps(saved))
     with pytest.raises(RuntimeError, match="cannot be resumed; delete it"):
         record(cfg)
+
+
+def _policy_config(path):
+    from lerobot.configs.policies import PreTrainedConfig
+
+    policy = PreTrainedConfig.from_pretrained(path)
+    policy.pretrained_path = path
+    return policy
+
+
+def test_expert_labelled_policy_episodes_keep_the_experts_labels(tmp_path, tiny_act_policy):
+    """--label_with_expert (DAgger): the policy drives, the recorded action is the expert's for the visited
+    state; with --expert_execute_prob=1 the episode is exactly the expert's own recording."""
+
+    def dagger(root, prob, **extra):
+        cfg = SimRecordConfig(
+            env=DynConveyorEnvConfig(speed_cm_s=0.0, latency_ms=0.0, episode_length=40),
+            dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root)),
+            episodes=1,
+            seed=100,
+            policy=_policy_config(tiny_act_policy),
+            label_with_expert=True,
+            expert_execute_prob=prob,
+            **extra,
+        )
+        record(cfg)
+        return LeRobotDataset("local/test_sim_record", root=root)
+
+    expert_cfg = config(tmp_path / "expert", 1, episode_length=40)
+    expert_cfg.keep_failed = True  # 40 steps are too few to lift: keep it anyway, to compare step by step
+    record(expert_cfg)
+    expert = LeRobotDataset("local/test_sim_record", root=tmp_path / "expert")
+    driven = dagger(tmp_path / "driven", 0.0)  # an untrained policy: it fails, and the episode is kept
+    same = dagger(tmp_path / "same", 1.0)
+    assert driven.meta.total_episodes == 1 and not driven[driven.meta.total_frames - 1]["next.success"].item()
+    expert_actions = expert.hf_dataset["action"]
+    np.testing.assert_allclose(driven[0]["action"].numpy(), expert_actions[0].numpy())  # same state, same label
+    later = driven.meta.total_frames - 1
+    tcp = [dataset[later]["observation.state"].numpy()[:3] for dataset in (driven, expert)]
+    assert not np.allclose(*tcp)  # the policy, not the expert, moved the arm
+    np.testing.assert_allclose(
+        np.stack(same.hf_dataset["action"]), np.stack(expert_actions), atol=1e-6
+    )  # beta = 1: the expert executes every step
+    state = json.loads((tmp_path / "driven" / STATE_FILE).read_text())
+    assert state["labelling"] == {"label_with_expert": True, "expert_execute_prob": 0.0}
+    resumed = config(tmp_path / "driven", 2, resume=True, episode_length=40)
+    with pytest.raises(ValueError, match="other labelling"):
+        record(resumed)
+    dataset = SimDatasetConfig(repo_id="local/x")
+    with pytest.raises(ValueError, match=r"--policy\.path"):
+        SimRecordConfig(env=DynConveyorEnvConfig(), dataset=dataset, label_with_expert=True)
+    with pytest.raises(ValueError, match="expert_execute_prob"):
+        SimRecordConfig(env=DynConveyorEnvConfig(), dataset=dataset, expert_execute_prob=2.0)

@@ -118,6 +118,10 @@ class BallBlockExpert:
             self._z_command = max(self._z_command - rate * env.control_dt, press_z)
         return self._command(ball[:2], self._z_command, 0.0)
 
+    def follow(self, env: DynamicSceneEnv) -> None:
+        """Nothing to keep in step with a hand another driver moves (DAgger labelling): every command
+        is computed from the true state of the ball (static) or from the fixed block point (rolling)."""
+
     def execution_noise_scale(self, env: DynamicSceneEnv) -> float:
         """Share of a recording's DART noise to execute now: fading linearly to 0 over the last
         NOISE_FADE_M above the hover height over a resting ball (measured, seeds 500000..500011: with 1

@@ -300,6 +300,18 @@ class PickExpert:
         grasp_z = env.predict_object_position(state.time_s)[2] + GRASP_ABOVE_CUP_CENTRE_M
         return float(np.clip((state.tcp_position[2] - grasp_z) / NOISE_FADE_M, 0.0, 1.0))
 
+    def follow(self, env: DynamicSceneEnv) -> None:
+        """Keep the phase in step with a hand that another driver moves (DAgger labelling,
+        ``lerobot-ahead-sim-record --label_with_expert=true``): a cup that hand has grasped is lifted from
+        where it is, not lowered back and let go, which is what the approach or descent would command."""
+        if self.phase in (Phase.CLOSE, Phase.LIFT) or not env.success_tracker.grasped(env.data):
+            return
+        state = env.privileged_state()
+        self._start_lift(env, state, state.object_position[:2].copy())
+        grasp_z = env.predict_object_position(state.time_s)[2] + GRASP_ABOVE_CUP_CENTRE_M
+        risen = float(np.clip(state.tcp_position[2] - grasp_z, 0.0, LIFT_M))
+        self._phase_start_s -= risen / LIFT_SPEED_M_S  # the lift's height ramp continues from the hand's height
+
     def _start_lift(self, env: DynamicSceneEnv, state: PrivilegedState, target_xy: np.ndarray) -> None:
         self._set_phase(Phase.LIFT, state.time_s)
         self._lift_speed = self._cup_speed(env, state.time_s)

@@ -39,6 +39,10 @@ class EpisodeDriver:
     def act(self, observation: dict) -> np.ndarray:
         raise NotImplementedError
 
+    def executed(self, label: np.ndarray) -> np.ndarray:
+        """The action the env executes for this step's recorded ``label`` (the label itself by default)."""
+        return label
+
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict[str, Any]]:
         return self.gym_env.step(action)
 
@@ -94,5 +98,56 @@ class PolicyDriver(EpisodeDriver):
         return action.squeeze(0).to("cpu").numpy()
 
 
-def make_driver(env_cfg: DynamicSceneEnvConfig, policy_cfg: Any | None) -> EpisodeDriver:
-    return ExpertDriver(env_cfg) if policy_cfg is None else PolicyDriver(env_cfg, policy_cfg)
+class ExpertLabelledPolicyDriver(PolicyDriver):
+    """DAgger (Ross et al. 2011, "A Reduction of Imitation Learning and Structured Prediction to No-Regret
+    Online Learning"): the policy drives, the privileged expert labels every state the policy visits.
+
+    Behaviour cloning only ever sees the expert's own states; a cloned policy drifts into states no
+    demonstration shows (for minivla: the hand in front of the cup on the camera's line of sight, or shut on
+    nothing high above it, docs/minivla.md) and has no label there. Here ``act`` returns the expert's action
+    for the current state (the recorded label) and the env executes the policy's own action, or with
+    probability ``expert_execute_prob`` per step the expert's (DAgger's beta). The expert follows the hand
+    it does not move (:meth:`PickExpert.follow`).
+    """
+
+    def __init__(self, env_cfg: DynamicSceneEnvConfig, policy_cfg: Any, expert_execute_prob: float) -> None:
+        super().__init__(env_cfg, policy_cfg)
+        self.expert_execute_prob = expert_execute_prob
+        self._policy_action: np.ndarray | None = None
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, seed: int) -> tuple[dict, dict]:
+        self._rng = np.random.default_rng(seed)  # which steps the expert executes: reproducible per episode
+        return super().reset(seed)
+
+    def _on_reset(self, observation: dict) -> None:
+        super()._on_reset(observation)
+        self.expert = make_expert(self.env)
+        self.expert.reset(self.env)
+
+    def act(self, observation: dict) -> np.ndarray:
+        self._policy_action = super().act(observation)
+        self.expert.follow(self.env)
+        return self.expert.act(self.env)
+
+    def executed(self, label: np.ndarray) -> np.ndarray:
+        if self._policy_action is None or self._rng.random() < self.expert_execute_prob:
+            return label
+        return self._policy_action
+
+    def execution_noise_scale(self) -> float:
+        return self.expert.execution_noise_scale(self.env)
+
+
+def make_driver(
+    env_cfg: DynamicSceneEnvConfig,
+    policy_cfg: Any | None,
+    label_with_expert: bool = False,
+    expert_execute_prob: float = 0.0,
+) -> EpisodeDriver:
+    """The expert alone (no policy), the policy alone, or the policy labelled by the expert (DAgger)."""
+    if policy_cfg is None:
+        return ExpertDriver(env_cfg)
+    if label_with_expert:
+        return ExpertLabelledPolicyDriver(env_cfg, policy_cfg, expert_execute_prob)
+    return PolicyDriver(env_cfg, policy_cfg)

@@ -86,6 +86,12 @@ class SimRecordConfig:
     action_noise_reach_s: the offset acts only for the episode's first this many seconds (then fades to 0
         over 0.5 s): the hand wanders off the object during the reach and the expert re-centres before it
         descends. None: the whole episode.
+    label_with_expert: DAgger (Ross et al. 2011): the ``--policy.path`` checkpoint drives and the scene's
+        privileged expert labels every step (the recorded ``action`` is the expert's, the executed one the
+        policy's), so the data covers the states the policy itself reaches. Every episode is kept (the
+        labels are the expert's whatever the policy does), as with ``--keep_failed=true``.
+    expert_execute_prob: with ``label_with_expert``, the share of steps on which the env executes the
+        expert's action instead of the policy's (DAgger's beta; 0: the policy alone drives).
     checkpoint_every: kept episodes between durable checkpoints (the dataset finalized and reopened):
         a recording killed outright loses at most these many episodes, recorded again on resume.
     """
@@ -101,6 +107,8 @@ class SimRecordConfig:
     action_noise_m: float = 0.0
     action_noise_tau_s: float = 0.5
     action_noise_reach_s: float | None = None
+    label_with_expert: bool = False
+    expert_execute_prob: float = 0.0
     checkpoint_every: int = 10
 
     def __post_init__(self) -> None:
@@ -123,6 +131,15 @@ class SimRecordConfig:
                 f"--action_noise_m={self.action_noise_m} must be >= 0 and --action_noise_tau_s="
                 f"{self.action_noise_tau_s} > 0"
             )
+        if self.label_with_expert and self.policy is None:
+            raise ValueError(
+                "--label_with_expert=true labels a policy's own episodes with the expert: give the policy "
+                "with --policy.path=<checkpoint>"
+            )
+        if not 0.0 <= self.expert_execute_prob <= 1.0:
+            raise ValueError(f"--expert_execute_prob={self.expert_execute_prob} must be in [0, 1]")
+        if self.label_with_expert:
+            self.keep_failed = True
         if self.action_noise_reach_s is not None and self.action_noise_reach_s < 0:
             raise ValueError(
                 f"--action_noise_reach_s={self.action_noise_reach_s} must be >= 0 (omit it: whole episode)"
@@ -178,6 +195,9 @@ class RecordingState:
         self.env["type"] = cfg.env.type
         self._env_defaults = {f.name: f.default for f in fields(cfg.env) if f.default is not MISSING}
         self.action_noise = cfg.noise.as_record()
+        self.labelling = None  # the driver's own actions; DAgger: the expert's labels
+        if cfg.label_with_expert:
+            self.labelling = {"label_with_expert": True, "expert_execute_prob": cfg.expert_execute_prob}
         self.next_attempt = 0
         self.kept = 0
         self.checkpoint: dict | None = None
@@ -210,6 +230,12 @@ class RecordingState:
                 f"{self.action_noise}. Pass the same --action_noise_m/--action_noise_tau_s/--action_noise_reach_s, or "
                 "record a new dataset."
             )
+        if saved.get("labelling") != self.labelling:
+            raise ValueError(
+                f"--resume with other labelling than the recording's: recorded {saved.get('labelling')}, requested "
+                f"{self.labelling} (None: the driver's own actions). Pass the same --label_with_expert/"
+                "--expert_execute_prob, or record a new dataset."
+            )
         self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
         self.checkpoint = saved.get("checkpoint")
 
@@ -218,6 +244,7 @@ class RecordingState:
         saved = {
             "env": self.env,
             "action_noise": self.action_noise,
+            "labelling": self.labelling,
             "next_attempt": self.next_attempt,
             "kept": self.kept,
             "checkpoint": self.checkpoint,
@@ -335,7 +362,7 @@ def record_episode(
         if with_flow:
             frame["privileged.patch_flow"] = env.ground_truth_patch_flow().reshape(-1).astype(np.float32)
         action = driver.act(observation)
-        executed = offsets.perturb(action, driver.execution_noise_scale)
+        executed = offsets.perturb(driver.executed(action), driver.execution_noise_scale)
         observation, _, terminated, truncated, info = driver.step(executed)
         success = bool(info["is_success"])
         done = terminated or truncated
@@ -353,7 +380,7 @@ def record(cfg: SimRecordConfig) -> Path:
 
 def _record(cfg: SimRecordConfig) -> Path:
     dataset, state = open_dataset(cfg)
-    driver = make_driver(cfg.env, cfg.policy)
+    driver = make_driver(cfg.env, cfg.policy, cfg.label_with_expert, cfg.expert_execute_prob)
     max_attempts = cfg.max_attempts or 3 * cfg.episodes
     progress = tqdm(total=cfg.episodes, initial=state.kept, desc=f"recording {cfg.env.type}", unit="episode")
     since_checkpoint = 0
