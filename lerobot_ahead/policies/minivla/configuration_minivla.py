@@ -22,8 +22,8 @@ class MiniVLAConfig(PreTrainedConfig):
     image_size: square input side (OpenVLA: 224).
     patch_size: ViT patch side (OpenVLA: 16, giving 14x14 = 196 tokens).
     patch_stem: how pixels become the 196 patch tokens. "linear": one 16x16 stride-16 projection (the
-        original ViT; the shipped checkpoint). "conv": four 3x3 stride-2 convolutions (GroupNorm, GELU) and a
-        1x1 projection, the same 14x14 grid (Xiao et al. 2021, "Early Convolutions Help Transformers See
+        original ViT; the shipped checkpoint). "conv": four 3x3 stride-2 convolutions (channel LayerNorm, GELU) and
+        a 1x1 projection, the same 14x14 grid (Xiao et al. 2021, "Early Convolutions Help Transformers See
         Better"; ViT's own hybrid variant). A static grasp needs the cup located to about 1 cm, 1.2 px at the
         camera (docs/minivla.md, "Privileged ceiling"); a linear patch projection trained from scratch on a
         few hundred episodes located it within 3 px.
@@ -88,9 +88,10 @@ class MiniVLAConfig(PreTrainedConfig):
     vote_readout_reads_state: the "votes" head's MLP also reads the normalized ``observation.state`` (the
         decoder's ``state_dims``) and a context vector attention-pooled from the patch tokens. Two image points
         fix a 3-D offset only up to the camera ray: with the hand above the cup on the line of sight the two
-        points coincide although the hand is 5 cm short and 8 cm high (traced, docs/minivla.md, "Conv stem");
-        the hand's height from proprioception and the support's height from the image (the belt's side face)
-        resolve it.
+        points coincide although the hand is 5 cm short and 8 cm high (traced, docs/minivla.md, "A convolutional
+        stem"); the hand's height from proprioception and the support's height from the image (the belt's side
+        face) were to resolve it. Measured: it fixed the height, not the depth, and grasped 4% of static
+        conveyor episodes against 20% without it, so the recipes leave it off.
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
