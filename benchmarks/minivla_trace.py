@@ -7,7 +7,8 @@ Paper: Section 3 (the frozen VLA's perception -> action path). Every ``--every``
 TCP, the true cup-to-TCP offset (privileged, for this diagnosis only), the object head's reading of it from
 the patch tokens, keypoints 0 and 1 (or the voting head's voted points) against the patches the cup and the
 TCP project to through the checkpoint's ``keypoint_camera_*`` (when it has them), and the executed target
-relative to the TCP and the gripper command. The policy runs through the checkpoint's processors exactly as in
+relative to the TCP and the gripper command (and, with the camera readout, its voted object height). The
+policy runs through the checkpoint's processors exactly as in
 ``benchmarks/policy_success.py``; use probe seeds (not the evaluation seeds 100000..) for diagnosis.
 """
 
@@ -48,6 +49,8 @@ def trace(args: argparse.Namespace) -> list[dict]:
         seen["head"] = model.locate_object(tokens, state)[0].numpy()
         if isinstance(model.object_head, ObjectVotingHead):  # its voted cup and TCP positions
             seen["keypoints"] = model.object_head.points(tokens)[0].numpy()
+            if model.object_head.geometric:  # the camera readout's voted object height
+                seen["height"] = float(model.object_head.object_height(tokens)[0])
         elif model.n_keypoints >= 2:
             seen["keypoints"] = ((model.keypoints(tokens)[0, :2] + 1) / 2 * (model.grid.rows - 1)).numpy()
         return decode(tokens, instruction, state, located)
@@ -90,6 +93,9 @@ def trace(args: argparse.Namespace) -> list[dict]:
                         f"\n    kp0 {np.round(seen['keypoints'][0], 2)} cup at {np.round(projected[0], 2)}"
                         f"  kp1 {np.round(seen['keypoints'][1], 2)} tcp at {np.round(projected[1], 2)} (row, col)"
                     )
+                if "height" in seen:
+                    row["head_height_m"] = round(seen["height"], 4)
+                    line += f"\n    height {seen['height']:.3f} true {state.object_position[2]:.3f}"
                 print(line, flush=True)
                 rows.append(row)
             observation, _, terminated, _, info = env.step(action)

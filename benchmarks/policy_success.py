@@ -76,6 +76,7 @@ def cell_key(cell: dict) -> str:
     return (
         f"{cell['label']}|train_seed={seed}|{cell['env']}|{cell['regime']}|{cell['speed_cm_s']:g}cm/s|"
         f"{cell['latency_ms']:g}ms|nas={nas}|len={cell['episode_length']}"
+        + ("" if not cell.get("gripper_levels") else "|grip=" + ",".join(f"{v:g}" for v in cell["gripper_levels"]))
     )
 
 
@@ -164,6 +165,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "latency_ms": float(env_cfg.latency_ms),
                         "n_action_steps": getattr(policy_cfg, "n_action_steps", None),
                         "n_action_steps_override": args.n_action_steps,
+                        "gripper_levels": args.gripper_levels,
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -214,7 +216,8 @@ def _load_policy(cell: dict, env_cfg):
     from lerobot.envs.factory import make_env_pre_post_processors
     from lerobot.policies.factory import make_policy, make_pre_post_processors
 
-    cache_key = (cell["policy_path"], cell["n_action_steps_override"], cell["device"])
+    levels = cell.get("gripper_levels")
+    cache_key = (cell["policy_path"], cell["n_action_steps_override"], cell["device"], tuple(levels or ()))
     if cache_key not in _POLICY_CACHE:
         policy_cfg = load_policy_config(cell["policy_path"], cell["n_action_steps_override"], cell["device"])
         policy = make_policy(cfg=policy_cfg, env_cfg=env_cfg, rename_map={})
@@ -227,10 +230,24 @@ def _load_policy(cell: dict, env_cfg):
                 "rename_observations_processor": {"rename_map": {}},
             },
         )
+        if levels:  # --gripper-levels: snap the gripper as a checkpoint trained with gripper_levels would
+            postprocessor = with_gripper_levels(postprocessor, policy_cfg, levels)
         _POLICY_CACHE[cache_key] = (policy_cfg, policy, preprocessor, postprocessor)
     policy_cfg, policy, preprocessor, postprocessor = _POLICY_CACHE[cache_key]
     env_preprocessor, env_postprocessor = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=policy_cfg)
     return policy_cfg, policy, preprocessor, postprocessor, env_preprocessor, env_postprocessor
+
+
+def with_gripper_levels(postprocessor, policy_cfg, levels: list[float]):
+    """The checkpoint's postprocessor with its gripper snapped to ``levels`` just before the CPU step (a
+    ``gripper_levels_processor`` step it already has is replaced)."""
+    from lerobot_ahead.policies.processor_pipelines import GripperLevelsProcessorStep, gripper_index
+
+    names = getattr(policy_cfg, "action_feature_names", None)
+    step = GripperLevelsProcessorStep(index=gripper_index(names, policy_cfg.action_feature.shape[0]), levels=levels)
+    steps = [s for s in postprocessor.steps if not isinstance(s, GripperLevelsProcessorStep)]
+    postprocessor.steps = [*steps[:-1], step, steps[-1]]
+    return postprocessor
 
 
 def video_subdir(cell: dict) -> Path:
@@ -438,6 +455,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed-base", type=int, default=DEFAULT_SEED_BASE)
     parser.add_argument("--n-action-steps", type=int, default=None, help="override the checkpoint's")
+    parser.add_argument(
+        "--gripper-levels",
+        nargs="+",
+        type=float,
+        default=None,
+        help="snap the gripper command to the nearest of these (e.g. 0 0.2 1; policy's gripper_levels)",
+    )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")
     parser.add_argument("--device", default=None, help="default: the checkpoint's (falls back to an available one)")

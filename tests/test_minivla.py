@@ -526,3 +526,118 @@ def test_state_reading_vote_readout_changes_with_the_state_and_keeps_the_splice_
     assert torch.equal(spliced_chunk(policy, b, tmp_path), policy.predict_action_chunk(b))
     with pytest.raises(ValueError, match="vote_readout_reads_state"):
         tiny_config(vote_readout_reads_state=True)
+
+
+def _camera_readout_policy(**overrides) -> MiniVLAPolicy:
+    config = _with_inputs(features_with_object_target())
+    votes = {"object_head_type": "votes", "n_keypoints": 0, "object_token": True, "object_position_relative": True}
+    for name, value in {**CELL_CAMERA, **votes, "vote_readout": "camera", **overrides}.items():
+        setattr(config, name, value)
+    config.__post_init__()
+    stats = {
+        OBS_STATE: {"mean": torch.full((12,), 0.3), "std": torch.full((12,), 0.2)},
+        OBJECT_KEY: {"mean": torch.tensor([0.5, 0.0, 0.11]), "std": torch.full((3,), 0.1)},
+    }
+    torch.manual_seed(0)
+    return MiniVLAPolicy(config, dataset_stats=stats)
+
+
+def test_camera_readout_recovers_the_offset_on_the_line_of_sight_and_under_camera_jitter(monkeypatch):
+    """vote_readout=camera: with the voted points at the true projections (plus one common image shift, the
+    episode's camera jitter) and the true height, the offset is exact, also with the hand on the cup's camera
+    ray, where the two points coincide and the MLP readout reads "at the cup"."""
+    policy = _camera_readout_policy()
+    head = policy.model.object_head
+    cup = torch.tensor([[0.45, -0.05, 0.11], [0.40, 0.08, 0.07]])
+    eye = torch.tensor(CELL_CAMERA["keypoint_camera_position"])
+    tcp = torch.stack([cup[0] + 0.3 * (eye - cup[0]) / (eye - cup[0]).norm(), cup[1] + torch.tensor([0.1, -0.05, 0.2])])
+    shift = torch.tensor([0.3, -0.2])
+    points = torch.stack([head.camera(cup), head.camera(tcp)], dim=1) + shift  # (B, 2, 2)
+    assert torch.allclose(points[0, 0], points[0, 1], atol=1e-4)  # the hand on the cup's line of sight
+    monkeypatch.setattr(head, "points", lambda tokens: points)
+    monkeypatch.setattr(head, "object_height", lambda tokens: cup[:, 2])
+    state = torch.zeros(2, 12)
+    state[:, :3] = (tcp - 0.3) / 0.2
+    offset = policy.model.locate_object(torch.zeros(2, 196, 32), state)
+    torch.testing.assert_close(offset, cup - tcp, atol=1e-5, rtol=0)
+
+
+def test_camera_readout_trains_votes_and_height_keeps_its_statistics_and_the_splice_identity(tmp_path):
+    """The head's TCP statistics and height start come from the dataset statistics and are saved with the weights
+    (eval builds the policy without the dataset); the offset loss reaches the height vote; splice identity holds."""
+    policy = _camera_readout_policy()
+    head = policy.model.object_head
+    assert torch.equal(head.tcp_mean, torch.full((3,), 0.3)) and torch.equal(head.tcp_std, torch.full((3,), 0.2))
+    assert head.height.bias.item() == pytest.approx(1.1)
+    assert not hasattr(head, "readout")
+    b = batch(seed=5)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.08]])
+    loss, _ = policy.train().forward(b)
+    loss.backward()
+    assert head.height.weight.grad.abs().sum() > 0 and head.vote.weight.grad.abs().sum() > 0
+    policy.save_pretrained(tmp_path / "saved")
+    loaded = MiniVLAPolicy.from_pretrained(tmp_path / "saved").eval()
+    assert torch.equal(loaded.model.object_head.tcp_mean, head.tcp_mean)
+    assert torch.equal(loaded.model.object_head.tcp_std, head.tcp_std)
+    policy.eval()
+    assert torch.equal(loaded.predict_action_chunk(b), policy.predict_action_chunk(b))
+    assert torch.equal(spliced_chunk(policy, b, tmp_path), policy.predict_action_chunk(b))
+    with pytest.raises(ValueError, match="vote_readout=camera"):
+        _camera_readout_policy(object_position_relative=False)
+    with pytest.raises(ValueError, match="vote_readout"):
+        tiny_config(vote_readout="depth")
+
+
+def test_gripper_levels_snap_the_executed_gripper_after_the_absolute_step_and_survive_reloading(tmp_path):
+    """gripper_levels: the saved postprocessor snaps the (absolute) gripper command to the nearest level and
+    leaves the other dimensions alone; a dataset without a "gripper" action and bad levels are refused by name."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+    from lerobot_ahead.policies.processor_pipelines import GripperLevelsProcessorStep
+
+    config = tiny_config(use_relative_actions=True, gripper_levels=[0.0, 0.2, 1.0])
+    config.action_feature_names = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
+    stats = {
+        OBS_STATE: {"mean": torch.zeros(12), "std": torch.ones(12)},
+        ACTION: {"mean": torch.zeros(5), "std": torch.ones(5)},
+    }
+    pre, post = make_minivla_pre_post_processors(config, stats)
+    for part in (MiniVLAPolicy(config), pre, post):
+        part.save_pretrained(tmp_path)
+    config.pretrained_path = str(tmp_path)
+    pre, post = make_pre_post_processors(config, pretrained_path=str(tmp_path))
+    assert any(isinstance(step, GripperLevelsProcessorStep) for step in post.steps)
+    state = torch.arange(12, dtype=torch.float32).unsqueeze(0)
+    executed = []
+    for gripper in (0.08, 0.43, 0.61, 1.3):
+        pre({OBS_STATE: state, IMAGE: torch.rand(1, 3, 224, 224), "task": [TASK]})
+        executed.append(post(torch.tensor([[0.5, 0.5, 0.5, 0.5, gripper]])))
+    torch.testing.assert_close(torch.cat(executed)[:, :4], torch.tensor([[0.5, 1.5, 2.5, 3.5]]).expand(4, 4))
+    assert torch.cat(executed)[:, 4].tolist() == pytest.approx([0.0, 0.2, 1.0, 1.0])
+    config.action_feature_names = ["target_x", "target_y", "target_z", "target_yaw", "suction"]
+    with pytest.raises(ValueError, match="gripper_levels"):
+        make_minivla_pre_post_processors(config, stats)
+    with pytest.raises(ValueError, match="gripper_levels"):
+        tiny_config(gripper_levels=[1.0, 0.0])
+
+
+def test_attention_height_reads_all_tokens_and_its_loss_is_logged():
+    """camera_height=attention: the height comes from a learned query over every token (a token far from the
+    cup moves it), and with camera_height_loss_weight the height's own L1 is logged and in the loss."""
+    policy = _camera_readout_policy(camera_height="attention", camera_height_loss_weight=1.0)
+    head = policy.model.object_head
+    tokens = torch.randn(2, 196, policy.config.dim_model)
+    moved = tokens.clone()
+    moved[:, 0] += 3.0
+    with torch.no_grad():
+        assert not torch.allclose(head.object_height(tokens), head.object_height(moved))
+    b = batch(seed=7)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.08]])
+    loss, logs = policy.train().forward(b)
+    loss.backward()
+    assert logs["height_l1_cm"] > 0 and head.height_query.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="camera_height"):
+        tiny_config(camera_height="belt")

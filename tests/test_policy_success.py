@@ -77,3 +77,25 @@ def test_bad_inputs_fail_clearly_and_leave_the_json_alone(tmp_path, tiny_act_pol
     assert ps.main([f"--policy.path={tiny_act_policy}", "--speeds", "99", *base]) == 2
     assert "outside dyn_conveyor's physical range [0, 40.0]" in capsys.readouterr().err
     assert out.read_text() == '{"results": []}'
+
+
+def test_gripper_levels_snap_a_loaded_checkpoint_and_are_in_the_cell_key(backbone_path):
+    """--gripper-levels: the checkpoint's postprocessor gets the snapping step just before its CPU step (once,
+    however often it is applied), and the cell key says so (other keys stay as they were)."""
+    import torch
+
+    from lerobot_ahead.policies.processor_pipelines import GripperLevelsProcessorStep
+
+    env_cfg = ps.make_env_config("dyn_conveyor", 0.0, "constant", None, None)
+    cell = {"policy_path": backbone_path, "n_action_steps_override": None, "device": "cpu"}
+    policy_cfg, _, _, post, _, _ = ps._load_policy({**cell, "gripper_levels": [0.0, 0.2, 1.0]}, env_cfg)
+    post = ps.with_gripper_levels(post, policy_cfg, [0.0, 1.0])
+    snapping = [step for step in post.steps if isinstance(step, GripperLevelsProcessorStep)]
+    assert len(snapping) == 1 and snapping[0].levels == [0.0, 1.0] and post.steps[-2] is snapping[0]
+    executed = post(torch.tensor([[0.1, 0.2, 0.3, 0.4, 0.45]]))
+    torch.testing.assert_close(executed[0, :4], torch.tensor([0.1, 0.2, 0.3, 0.4]))
+    assert executed[0, 4].item() == 0.0
+    base = {"label": "m", "env": "dyn_conveyor", "regime": "constant", "speed_cm_s": 0.0, "latency_ms": 158.0}
+    base |= {"n_action_steps": 1, "episode_length": 300}
+    assert ps.cell_key(base) == "m|train_seed=-|dyn_conveyor|constant|0cm/s|158ms|nas=1|len=300"
+    assert ps.cell_key({**base, "gripper_levels": [0.0, 0.2, 1.0]}).endswith("|len=300|grip=0,0.2,1")

@@ -5,6 +5,9 @@
 # and an MLP turns the two positions into the cup-to-TCP offset the decoder reads as a memory token. The
 # decoder reads the full state: with the true offset and the joints a cloned decoder grasps 100% of static
 # conveyor episodes, with TCP z, yaw and gripper only 74% (benchmarks/privileged_ceiling.py, docs/minivla.md).
+# The offset is geometry, not an MLP (vote_readout: camera; docs/minivla.md, "A camera readout"): the TCP's
+# voted point against its projection measures the episode's camera jitter, the cup's point so corrected is
+# back-projected onto the plane at the cup's height, read by a learned query over the tokens.
 # The patch tokens come from a convolutional stem (patch_stem: conv; docs/minivla.md, "A convolutional stem"):
 # on the conveyor alone it votes within 0.116 patches at step 950 against 0.18 for the linear stem.
 # Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
@@ -37,6 +40,9 @@ policy:
   keypoint_camera_fovy_deg: 60.0
   keypoint_loss_weight: 0.2
   vote_loss_weight: 1.0
+  vote_readout: camera  # the offset back-projected through the camera, not an MLP guess (docs/minivla.md)
+  camera_height: attention
+  camera_height_loss_weight: 1.0
   decode_from_object_head: true
   object_token: true
   object_head_detach: true

@@ -92,6 +92,26 @@ class MiniVLAConfig(PreTrainedConfig):
         stem"); the hand's height from proprioception and the support's height from the image (the belt's side
         face) were to resolve it. Measured: it fixed the height, not the depth, and grasped 4% of static
         conveyor episodes against 20% without it, so the recipes leave it off.
+    vote_readout: how the "votes" head turns its two voted image points into the object-to-TCP offset.
+        "mlp": a learned MLP on the two points and their difference (it cannot tell depth along the camera
+        ray: the hand on the cup's line of sight reads as "at the cup", traced in docs/minivla.md). "camera":
+        geometry instead of a guess. The TCP's world position is known from ``observation.state``; its voted
+        image point against its projection through the nominal camera (``keypoint_camera_*``) measures this
+        episode's camera jitter where the hand is; the object's voted point, shifted by the same amount, is
+        back-projected onto the horizontal plane at the object's height (voted by the same tokens, from their
+        appearance); the offset is that world point minus the TCP. No depth ambiguity, and it holds for states
+        no demonstration visited. Needs ``object_position_relative`` (the head's target is the offset).
+    camera_height: where the camera readout gets the object's height. "votes": each token also votes for it,
+        weighted by its object score (the cup's own tokens). "attention": a learned query attends over all the
+        tokens, so the support's edges far from the cup can say how high it is (traced: the cup's own tokens
+        voted 2-3 cm low on high belts, and with the hand over the cup 3 cm high, docs/minivla.md).
+    camera_height_loss_weight: weight of an extra L1 (in decimeters) of that height against the object's
+        recorded height; the offset's own L1 already trains it through its z component (0: only that).
+    gripper_levels: the postprocessor snaps the executed gripper command to the nearest of these (the
+        demonstrations' commands, e.g. [0, 0.2, 1] for the pick expert's open / pre-close / closed), as
+        OpenVLA-OFT binarizes its gripper; None: the regressed value as it is. Inference only: training and
+        the loss are unchanged, so it can be set on a trained checkpoint (``benchmarks/policy_success.py
+        --gripper-levels``).
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
@@ -156,6 +176,10 @@ class MiniVLAConfig(PreTrainedConfig):
     object_head_type: str = "keypoints"
     vote_loss_weight: float = 1.0
     vote_readout_reads_state: bool = False
+    vote_readout: str = "mlp"
+    camera_height: str = "votes"
+    camera_height_loss_weight: float = 0.0
+    gripper_levels: list[float] | None = None
     object_token: bool = False
     object_head_detach: bool = False
     object_teacher_prob: float = 0.0
@@ -218,6 +242,28 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 "--policy.vote_readout_reads_state=true is an option of the voting head: set "
                 "--policy.object_head_type=votes (or leave it false)"
+            )
+        if self.vote_readout not in ("mlp", "camera"):
+            raise ValueError(f"--policy.vote_readout={self.vote_readout!r}: use 'mlp' or 'camera'")
+        if self.vote_readout == "camera" and not (
+            votes and self.object_position_relative and not self.vote_readout_reads_state
+        ):
+            raise ValueError(
+                "--policy.vote_readout=camera back-projects the voting head's points into the object-to-TCP "
+                "offset: it needs --policy.object_head_type=votes, --policy.object_position_relative=true and "
+                "--policy.vote_readout_reads_state=false"
+            )
+        if self.camera_height not in ("votes", "attention") or self.camera_height_loss_weight < 0:
+            raise ValueError(
+                f"--policy.camera_height={self.camera_height!r} must be 'votes' or 'attention' and "
+                f"--policy.camera_height_loss_weight={self.camera_height_loss_weight} >= 0"
+            )
+        if self.gripper_levels is not None and (
+            len(self.gripper_levels) < 2 or sorted(self.gripper_levels) != list(self.gripper_levels)
+        ):
+            raise ValueError(
+                f"--policy.gripper_levels={self.gripper_levels}: give at least two levels in increasing order "
+                "(e.g. [0,0.2,1]), or leave it unset"
             )
         if self.vote_loss_weight < 0:
             raise ValueError(f"--policy.vote_loss_weight={self.vote_loss_weight} must be >= 0")

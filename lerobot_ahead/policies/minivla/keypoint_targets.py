@@ -6,7 +6,8 @@ encoder too little in an hour of CPU training (docs/minivla.md); a per-patch tar
 the cup, which the hand) is the dense signal a detection head gets. The target comes from the
 recorded privileged object position (and the TCP from ``observation.state``) projected through the
 benchmark cell's camera, a MuJoCo look-at ``fovy`` camera (``lerobot_ahead.sim.scene_builder.CameraPose``:
-square pixels, ``f = H / (2 tan(fovy / 2))``). Training only: inference never projects anything.
+square pixels, ``f = H / (2 tan(fovy / 2))``). The projection trains the keypoints and votes; the voting
+head's camera readout (``vote_readout="camera"``) also back-projects its voted points at inference.
 """
 
 import math
@@ -43,12 +44,13 @@ class PinholeGrid(nn.Module):
 
     def back_project(self, grid_points: Tensor, height: Tensor) -> Tensor:
         """(B, 2) (row, col) in patches and (B,) world heights -> (B, 3) world points: where each pixel's ray
-        meets the horizontal plane at that height (the inverse of :meth:`forward` for points at that height)."""
+        meets the horizontal plane at that height (the inverse of :meth:`forward` for points at that height).
+        The camera looks down: a ray at or above the horizon is clamped to a far point, not a division by 0."""
         pixels = (grid_points + 0.5) * self.patch
         right = (pixels[:, 1] - self.image_size / 2) / self.focal_px
         up = (self.image_size / 2 - pixels[:, 0]) / self.focal_px
         rays = torch.stack([right, up, torch.ones_like(right)], dim=-1) @ self.axes  # (B, 3) world directions
-        reach = (height - self.eye[2]) / rays[:, 2]
+        reach = (height - self.eye[2]) / rays[:, 2].clamp(max=-1e-3)  # rays at or above the horizon: far away
         return self.eye + reach[:, None] * rays
 
 

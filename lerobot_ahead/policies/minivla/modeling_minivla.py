@@ -135,7 +135,29 @@ class ObjectVotingHead(nn.Module):
             self.context = nn.MultiheadAttention(d, config.n_heads, batch_first=True)
             self.context_out = nn.Linear(d, VOTE_CONTEXT_DIM)
             extra = state_dim + VOTE_CONTEXT_DIM
-        self.readout = nn.Sequential(nn.Linear(6 + extra, d), nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 3))
+        self.geometric = config.vote_readout == "camera"
+        if self.geometric:
+            # config.vote_readout="camera": no readout MLP. The tokens also vote for the object's world height (in
+            # decimeters, weighted by the object scores), and the TCP's raw position comes from the state through
+            # its dataset statistics, kept as buffers so a loaded checkpoint has them without the dataset.
+            self.camera = PinholeGrid(
+                config.keypoint_camera_position,
+                config.keypoint_camera_target,
+                config.keypoint_camera_fovy_deg,
+                config.image_size,
+                config.patch_size,
+            )
+            self.height = nn.Linear(d, 1)
+            self.height_reader = config.camera_height
+            if self.height_reader == "attention":  # a learned query over all tokens (e.g. the belt's edges)
+                self.height_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
+                self.height_attend = Block(d, config.n_heads, config.dim_feedforward, config.dropout, cross=True)
+            self.register_buffer("tcp_mean", torch.zeros(3))
+            self.register_buffer("tcp_std", torch.ones(3))
+        else:
+            self.readout = nn.Sequential(
+                nn.Linear(6 + extra, d), nn.GELU(), nn.Linear(d, d), nn.GELU(), nn.Linear(d, 3)
+            )
 
     def logits(self, patch_tokens: Tensor) -> Tensor:
         """Scores (B, N, 2) of the object and the TCP over the patch tokens, before the softmax over N."""
@@ -149,7 +171,12 @@ class ObjectVotingHead(nn.Module):
         return torch.einsum("bnk,bnkc->bkc", weights, votes)
 
     def forward(self, patch_tokens: Tensor, state: Tensor | None = None) -> Tensor:
-        """Patch tokens (B, N, d) (and, with ``reads_state``, the normalized state (B, S)) -> (B, 3) in meters."""
+        """Patch tokens (B, N, d) (and, with ``reads_state``, the decoder's normalized state (B, S); with the
+        camera readout the whole normalized ``observation.state``, TCP x, y, z first) -> (B, 3) in meters."""
+        if self.geometric:
+            if state is None:
+                raise ValueError("the camera readout needs the TCP's position: pass the normalized observation.state")
+            return self.back_project(patch_tokens, state)
         points = (self.points(patch_tokens) - self.half_side) / self.half_side  # about [-1, 1]
         parts = [points.flatten(1), points[:, 0] - points[:, 1]]
         if self.reads_state:
@@ -159,6 +186,28 @@ class ObjectVotingHead(nn.Module):
             pooled, _ = self.context(self.context_query.expand(len(features), -1, -1), features, features)
             parts += [state, self.context_out(pooled[:, 0])]
         return self.readout(torch.cat(parts, dim=-1)) / OBJECT_TOKEN_SCALE
+
+    def object_height(self, patch_tokens: Tensor) -> Tensor:
+        """The object's world height (B,) in meters: voted by the tokens, weighted by their object scores
+        (``camera_height="votes"``), or read by a learned query attending over all of them ("attention")."""
+        features = self.norm(patch_tokens)
+        if self.height_reader == "attention":
+            query = self.height_query.expand(len(features), -1, -1)
+            return self.height(self.height_attend(query, features))[:, 0, 0] / OBJECT_TOKEN_SCALE
+        weights = self.score(features)[..., 0].softmax(dim=1)  # (B, N)
+        return (weights * self.height(features)[..., 0]).sum(1) / OBJECT_TOKEN_SCALE
+
+    def back_project(self, patch_tokens: Tensor, state: Tensor) -> Tensor:
+        """The camera readout: the object-to-TCP offset (B, 3) in meters from the voted points and the state.
+
+        ``seen = object - tcp_voted + project(tcp)``: the object's point corrected by the image shift this
+        episode's camera jitter puts on the TCP (both points move alike near each other); ``seen`` is then
+        back-projected through the nominal camera onto the plane at the voted height.
+        """
+        tcp = state[..., :3] * self.tcp_std + self.tcp_mean
+        points = self.points(patch_tokens)  # (B, 2, 2) patches
+        seen = points[:, 0] - points[:, 1] + self.camera(tcp)
+        return self.camera.back_project(seen, self.object_height(patch_tokens)) - tcp
 
 
 class MiniVLA(nn.Module):
@@ -266,7 +315,9 @@ class MiniVLA(nn.Module):
         if self.object_head is None:
             raise RuntimeError("this minivla has no object head (object_position_key=None or n_keypoints=0)")
         if isinstance(self.object_head, ObjectVotingHead):
-            return self.object_head(patch_tokens, self._decoder_state(state) if state is not None else None)
+            if self.object_head.geometric or state is None:
+                return self.object_head(patch_tokens, state)
+            return self.object_head(patch_tokens, self._decoder_state(state))
         if isinstance(self.object_head, ObjectAttentionHead):
             return self.object_head(patch_tokens)
         return self.object_head(self.keypoints(patch_tokens).flatten(1))
@@ -333,6 +384,16 @@ class MiniVLAPolicy(PreTrainedPolicy):
         if (config.object_position_relative or config.keypoint_camera_position) and state_stats is not None:
             self._tcp_mean = torch.as_tensor(state_stats["mean"], dtype=torch.float32).flatten()[:3]
             self._tcp_std = torch.as_tensor(state_stats["std"], dtype=torch.float32).flatten()[:3]
+        head = self.model.object_head
+        if isinstance(head, ObjectVotingHead) and head.geometric and self._tcp_mean is not None:
+            head.tcp_mean.copy_(self._tcp_mean)
+            head.tcp_std.copy_(self._tcp_std)
+            object_stats = (dataset_stats or {}).get(config.object_position_key)
+            if object_stats is not None:  # start the height vote at the objects' mean height
+                with torch.no_grad():
+                    head.height.bias.fill_(
+                        float(torch.as_tensor(object_stats["mean"]).flatten()[2]) * OBJECT_TOKEN_SCALE
+                    )
         # Kept out of the module registry: never saved, never in the optimizer, moved by _apply below.
         object.__setattr__(self, "text_encoder", FrozenSentenceEncoder())
         self.reset()
@@ -412,6 +473,11 @@ class MiniVLAPolicy(PreTrainedPolicy):
             object_reach = reach if object_weight is None else 1.0 + object_weight * reach_size
             object_loss = 10.0 * (object_error * object_reach).sum() / object_reach.sum()  # decimeters, reach-weighted
             logs["object_l1_dm"] = object_loss.item()
+            voting = self.model.object_head
+            if isinstance(voting, ObjectVotingHead) and voting.geometric:
+                height_error = (voting.object_height(patch_tokens) - target[:, 2]).abs()  # (B,) meters
+                logs["height_l1_cm"] = 100.0 * height_error.mean().item()
+                object_loss = object_loss + self.config.camera_height_loss_weight * 10.0 * height_error.mean()
             located = self._decoder_object_input(head, offset)
         predicted = self._chunk(batch, patch_tokens, located)  # (B, K, A)
         error = F.l1_loss(predicted, batch[ACTION], reduction="none")

@@ -5,6 +5,7 @@ With ``use_relative_actions`` the pipeline also holds LeRobot's relative/absolut
 OpenPI's order (as pi0.5's processor does): raw -> relative -> normalize -> model -> unnormalize ->
 absolute. The postprocessor adds back the state the preprocessor last saw, so a policy queried every
 step (``n_action_steps=1``, the paper's closed-loop "Retargeting VLA") always executes absolute targets.
+With ``gripper_levels`` the postprocessor then snaps the gripper command to the nearest level.
 """
 
 from typing import Any
@@ -18,7 +19,11 @@ from lerobot.processor import (
 )
 
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
-from lerobot_ahead.policies.processor_pipelines import pipelines_with_relative_actions
+from lerobot_ahead.policies.processor_pipelines import (
+    GripperLevelsProcessorStep,
+    gripper_index,
+    pipelines_with_relative_actions,
+)
 
 
 def make_minivla_pre_post_processors(
@@ -34,4 +39,8 @@ def make_minivla_pre_post_processors(
         exclude_joints=list(config.relative_exclude_joints),
         action_names=config.action_feature_names,
     )
-    return pipelines_with_relative_actions(steps, relative, absolute=config.use_relative_actions)
+    gripper = None
+    if config.gripper_levels is not None:
+        index = gripper_index(config.action_feature_names, config.action_feature.shape[0])
+        gripper = GripperLevelsProcessorStep(index=index, levels=list(config.gripper_levels))
+    return pipelines_with_relative_actions(steps, relative, absolute=config.use_relative_actions, gripper=gripper)
