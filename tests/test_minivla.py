@@ -641,3 +641,22 @@ def test_attention_height_reads_all_tokens_and_its_loss_is_logged():
     assert logs["height_l1_cm"] > 0 and head.height_query.grad.abs().sum() > 0
     with pytest.raises(ValueError, match="camera_height"):
         tiny_config(camera_height="belt")
+
+
+def test_vote_difference_loss_ignores_a_common_image_shift(monkeypatch):
+    """vote_difference_loss_weight: voted points off their (nominal) projections by one common shift, as this
+    episode's camera jitter puts them, cost nothing in the difference L1 while each point's own L1 sees it."""
+    policy = _camera_readout_policy(vote_difference_loss_weight=1.0)
+    head = policy.model.object_head
+    b = batch(seed=3)
+    b[ACTION] = torch.randn(2, 8, 5)
+    b[OBJECT_KEY] = torch.tensor([[0.5, -0.1, 0.12], [0.55, 0.1, 0.08]])
+    tcp = policy._raw_tcp(b[OBS_STATE])
+    projected = torch.stack([head.camera(b[OBJECT_KEY]), head.camera(tcp)], dim=1)
+    monkeypatch.setattr(head, "points", lambda tokens: projected + torch.tensor([0.4, -0.3]))
+    tokens = policy._patch_tokens(b)
+    _, _, logs = policy._keypoint_loss(tokens, b[OBJECT_KEY], tcp)
+    assert logs["vote_difference_l1_patches"] == pytest.approx(0.0, abs=1e-5)
+    assert logs["vote_object_l1_patches"] == pytest.approx(0.7, abs=1e-4)
+    with pytest.raises(ValueError, match="vote_difference_loss_weight"):
+        tiny_config(vote_difference_loss_weight=1.0)

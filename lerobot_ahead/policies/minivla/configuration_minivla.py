@@ -101,6 +101,13 @@ class MiniVLAConfig(PreTrainedConfig):
         back-projected onto the horizontal plane at the object's height (voted by the same tokens, from their
         appearance); the offset is that world point minus the TCP. No depth ambiguity, and it holds for states
         no demonstration visited. Needs ``object_position_relative`` (the head's target is the offset).
+        Measured (docs/minivla.md, "A camera readout"): 32% of static conveyor episodes against 10% for the
+        MLP readout on the same data; the shipped four-scene checkpoint uses it.
+    vote_difference_loss_weight: weight of an L1 (in patches) of the voted cup-minus-TCP image vector against
+        the projections' difference. The per-point targets come from the nominal camera, off the rendered image
+        by this episode's camera jitter (up to ~3 px at the cup); the jitter moves both points alike, so their
+        difference, which is what the camera readout uses, has a clean target. Scaled by ``vote_loss_weight``
+        like the per-point L1; 0: only the per-point L1.
     camera_height: where the camera readout gets the object's height. "votes": each token also votes for it,
         weighted by its object score (the cup's own tokens). "attention": a learned query attends over all the
         tokens, so the support's edges far from the cup can say how high it is (traced: the cup's own tokens
@@ -177,6 +184,7 @@ class MiniVLAConfig(PreTrainedConfig):
     vote_loss_weight: float = 1.0
     vote_readout_reads_state: bool = False
     vote_readout: str = "mlp"
+    vote_difference_loss_weight: float = 0.0
     camera_height: str = "votes"
     camera_height_loss_weight: float = 0.0
     gripper_levels: list[float] | None = None
@@ -264,6 +272,11 @@ class MiniVLAConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.gripper_levels={self.gripper_levels}: give at least two levels in increasing order "
                 "(e.g. [0,0.2,1]), or leave it unset"
+            )
+        if self.vote_difference_loss_weight < 0 or (self.vote_difference_loss_weight > 0 and not votes):
+            raise ValueError(
+                f"--policy.vote_difference_loss_weight={self.vote_difference_loss_weight}: must be >= 0, and > 0 "
+                "only with --policy.object_head_type=votes"
             )
         if self.vote_loss_weight < 0:
             raise ValueError(f"--policy.vote_loss_weight={self.vote_loss_weight} must be >= 0")

@@ -509,13 +509,15 @@ class MiniVLAPolicy(PreTrainedPolicy):
 
     def _keypoint_loss(self, patch_tokens: Tensor, object_position: Tensor, tcp: Tensor) -> tuple[Tensor, Tensor, dict]:
         """Cross-entropy of keypoints 0 (object) and 1 (TCP) against the patches they project to (config); with
-        the voting head, of its two score maps, plus the L1 of its voted positions (``vote_loss_weight``)."""
+        the voting head, of its two score maps, plus the L1 of its voted positions (``vote_loss_weight``) and of
+        their difference (``vote_difference_loss_weight``)."""
         head = self.model.object_head
         voting = isinstance(head, ObjectVotingHead)
         logits = head.logits(patch_tokens) if voting else self.model.keypoint_logits(patch_tokens)[..., :2]
         log_p = logits.log_softmax(dim=1)  # (B, N, 2)
         side = self.model.grid.rows
         total, vote_total, logs = patch_tokens.new_zeros(()), patch_tokens.new_zeros(()), {}
+        projections: list[tuple[Tensor, Tensor]] = []
         if voting:
             located = head.points(patch_tokens)  # (B, 2, 2) patch units
         else:
@@ -536,4 +538,12 @@ class MiniVLAPolicy(PreTrainedPolicy):
                 logs[f"vote_{name}_l1_patches"] = vote_l1.item()
             logs[f"kp_{name}_ce"] = ce.item()
             logs[f"kp_{name}_err_patches"] = ((miss * inside).sum() / count).item()
+            projections.append((centres, inside))
+        if voting and self.config.vote_difference_loss_weight > 0:
+            (cup, cup_inside), (hand, hand_inside) = projections
+            both = cup_inside & hand_inside
+            difference = ((located[:, 0] - located[:, 1]) - (cup - hand)).abs().sum(-1)
+            difference_l1 = (difference * both).sum() / both.sum().clamp(min=1)
+            logs["vote_difference_l1_patches"] = difference_l1.item()
+            vote_total = vote_total + self.config.vote_difference_loss_weight * difference_l1
         return total, vote_total, logs
