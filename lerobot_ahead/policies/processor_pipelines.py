@@ -25,6 +25,14 @@ from lerobot.processor import (
 from lerobot.processor.factory import DefaultPolicyProcessorSteps
 
 
+def check_gripper_levels(levels: list[float], flag: str) -> None:
+    """At least two levels in increasing order, or a ValueError naming ``flag`` (the option that gave them)."""
+    if len(levels) < 2 or sorted(levels) != list(levels):
+        raise ValueError(
+            f"{flag}={levels}: give at least two levels in increasing order (e.g. [0,0.2,1]), or leave it unset"
+        )
+
+
 @ProcessorStepRegistry.register("gripper_levels_processor")
 @dataclass
 class GripperLevelsProcessorStep(ProcessorStep):
@@ -39,8 +47,7 @@ class GripperLevelsProcessorStep(ProcessorStep):
     levels: list[float] = field(default_factory=lambda: [0.0, 1.0])
 
     def __post_init__(self) -> None:
-        if len(self.levels) < 2 or sorted(self.levels) != list(self.levels):
-            raise ValueError(f"gripper levels {self.levels}: give at least two, in increasing order (e.g. [0, 0.2, 1])")
+        check_gripper_levels(self.levels, "gripper_levels")
 
     def __call__(self, transition: EnvTransition) -> EnvTransition:
         action = transition.get(TransitionKey.ACTION)

@@ -14,6 +14,8 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 
+from lerobot_ahead.policies.processor_pipelines import check_gripper_levels
+
 
 @PreTrainedConfig.register_subclass("minivla")
 @dataclass
@@ -118,7 +120,8 @@ class MiniVLAConfig(PreTrainedConfig):
         demonstrations' commands, e.g. [0, 0.2, 1] for the pick expert's open / pre-close / closed), as
         OpenVLA-OFT binarizes its gripper; None: the regressed value as it is. Inference only: training and
         the loss are unchanged, so it can be set on a trained checkpoint (``benchmarks/policy_success.py
-        --gripper-levels``).
+        --gripper-levels``). Measured on the static conveyor: 32% with and without it (docs/minivla.md), so the
+        recipes leave it unset.
     object_reach_loss_weight: the object head's own reach weight (None: ``reach_loss_weight``). Episode starts,
         where only the image says where the cup is, are ~3% of the frames; the head fitted on them (2 in 3
         frames) located the cup at starts within 3.2 / 3.6 cm where the jointly trained one was 3.4 / 8.8 off
@@ -266,13 +269,8 @@ class MiniVLAConfig(PreTrainedConfig):
                 f"--policy.camera_height={self.camera_height!r} must be 'votes' or 'attention' and "
                 f"--policy.camera_height_loss_weight={self.camera_height_loss_weight} >= 0"
             )
-        if self.gripper_levels is not None and (
-            len(self.gripper_levels) < 2 or sorted(self.gripper_levels) != list(self.gripper_levels)
-        ):
-            raise ValueError(
-                f"--policy.gripper_levels={self.gripper_levels}: give at least two levels in increasing order "
-                "(e.g. [0,0.2,1]), or leave it unset"
-            )
+        if self.gripper_levels is not None:
+            check_gripper_levels(self.gripper_levels, "--policy.gripper_levels")
         if self.vote_difference_loss_weight < 0 or (self.vote_difference_loss_weight > 0 and not votes):
             raise ValueError(
                 f"--policy.vote_difference_loss_weight={self.vote_difference_loss_weight}: must be >= 0, and > 0 "

@@ -475,7 +475,9 @@ class MiniVLAPolicy(PreTrainedPolicy):
             logs["object_l1_dm"] = object_loss.item()
             voting = self.model.object_head
             if isinstance(voting, ObjectVotingHead) and voting.geometric:
-                height_error = (voting.object_height(patch_tokens) - target[:, 2]).abs()  # (B,) meters
+                # the back-projected point lies on the plane at the voted height, so the offset's z is that
+                # height minus the TCP's: its error is the height's, without reading the height again
+                height_error = (head[:, 2] - offset[:, 2]).abs()  # (B,) meters
                 logs["height_l1_cm"] = 100.0 * height_error.mean().item()
                 object_loss = object_loss + self.config.camera_height_loss_weight * 10.0 * height_error.mean()
             located = self._decoder_object_input(head, offset)
