@@ -30,6 +30,7 @@ from lerobot_ahead.datasets.token_cache import (
     backbone_fingerprint,
     cache_tokens,
     read_token_cache_info,
+    write_token_dataset,
 )
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
 from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
@@ -241,3 +242,20 @@ def test_sidecar_file_is_plain_json(cached):
     data = json.loads((cached / "meta" / "lerobot_ahead_token_cache.json").read_text())
     assert data["backbone"]["adapter"] == "minivla" and data["grid"]["image_size"] == [224, 224]
     assert data["feature_key"] == OBS_VLA_TOKENS and data["camera"] == FRONT
+
+
+def test_streamed_writer_keeps_row_order_across_batches_and_videos_when_asked(source, tmp_path):
+    original = LeRobotDataset("local/tiny", root=source)
+    rows = EPISODES * FRAMES
+    tokens = np.arange(rows * 6, dtype=np.float32).reshape(rows, 6)  # row r holds 6r..6r+5
+    info = {"dtype": "float32", "shape": (6,), "names": None}
+    write_token_dataset(original, tokens, info, [WRIST], tmp_path / "out", "local/streamed", rows_per_batch=3)
+    dataset = LeRobotDataset("local/streamed", root=tmp_path / "out")
+    assert dataset.meta.video_keys == [FRONT] and WRIST not in dataset.meta.features
+    column = np.stack(dataset.hf_dataset.with_format("numpy")[:][OBS_VLA_TOKENS])
+    np.testing.assert_array_equal(column, tokens)  # batches of 3 over episodes of 5 frames
+    item = dataset[6]
+    assert item[FRONT].shape == (3, 224, 224) and item[OBS_VLA_TOKENS][0] == 36
+    torch.testing.assert_close(item[FRONT], original[6][FRONT])
+    with pytest.raises(TokenCacheError, match="the data files hold 10 frames, 9 were encoded"):
+        write_token_dataset(original, tokens[:9], info, [WRIST], tmp_path / "short", "local/short")

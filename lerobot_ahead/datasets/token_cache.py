@@ -28,8 +28,10 @@ skips (``--overwrite=true`` rebuilds it); another backbone's cache there is an e
 
 Limits: the per-episode stats in ``meta/episodes`` are those of the source (a ``(N * d,)`` row per
 stat and episode would make that table huge), so LeRobot's ``delete_episodes`` / ``split_dataset``
-drop the tokens' stats: cache the edited source instead. ``modify_features`` keeps the source's
-data-file layout and holds one data file's tokens in memory while writing it.
+drop the tokens' stats: cache the edited source instead. The output keeps the source's data-file
+layout. The tokens are written to it in batches of rows straight from their memory map
+(:func:`write_token_dataset`), not through LeRobot's ``modify_features``, which turns a whole data
+file's new column into Python lists: 18839 conveyor frames of 196 x 128 tokens needed 16-20 GB there.
 """
 
 import dataclasses
@@ -404,7 +406,7 @@ def encode_frames(backbone: FrozenVLABackbone, frames: np.ndarray, device: torch
 
 def _row_layout(root: Path) -> Any:
     """``index, episode_index, frame_index, timestamp`` of every frame, in the row order of the data files
-    that ``modify_features`` follows (it takes the new column's values in that order)."""
+    that :func:`write_token_dataset` follows (it takes the new column's values in that order)."""
     import pandas as pd
     from lerobot.datasets.utils import DATA_DIR
 
@@ -477,6 +479,68 @@ def _encode_dataset(
     return tokens, stats
 
 
+TOKEN_ROWS_PER_BATCH = 256  # ~25 MB of 196 x 128 float32 tokens per written batch
+
+
+def write_token_dataset(
+    dataset: Any,
+    tokens: np.ndarray,
+    info: dict[str, Any],
+    removed: list[str],
+    output_dir: Path,
+    repo_id: str,
+    rows_per_batch: int = TOKEN_ROWS_PER_BATCH,
+) -> None:
+    """``dataset`` with the column :data:`OBS_VLA_TOKENS` = ``tokens`` (rows as :func:`_row_layout`) added
+    and the features ``removed`` dropped, as a LeRobotDataset v3 at ``output_dir``.
+
+    What LeRobot's ``modify_features`` writes (the same data-file layout, episodes metadata, tasks and
+    stats copied, the kept videos copied), but each data file is streamed in batches of
+    ``rows_per_batch`` rows with the tokens as an Arrow fixed-size list built from the memory map: the
+    memory use is one batch, not one data file as Python lists.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.datasets.dataset_tools import _copy_episodes_metadata_and_stats, _copy_videos
+    from lerobot.datasets.feature_utils import get_hf_features_from_features
+    from lerobot.datasets.utils import DATA_DIR
+
+    meta, root = dataset.meta, Path(dataset.root)
+    if len(tokens) != meta.total_frames:
+        raise TokenCacheError(f"{root}: the data files hold {meta.total_frames} frames, {len(tokens)} were encoded")
+    if meta.image_keys:
+        raise TokenCacheError(
+            f"{root} stores images in its data files ({', '.join(meta.image_keys)}); the token cache reads "
+            "video datasets only: record with --dataset.video=true or convert the images to videos first"
+        )
+    features = {key: value for key, value in meta.features.items() if key not in removed}
+    features[OBS_VLA_TOKENS] = info
+    kept_videos = [key for key in meta.video_keys if key not in removed]
+    new_meta = LeRobotDatasetMetadata.create(
+        repo_id=repo_id, fps=meta.fps, features=features, robot_type=meta.robot_type, root=output_dir,
+        use_videos=bool(kept_videos),
+    )  # fmt: skip
+    schema = get_hf_features_from_features(new_meta.features).arrow_schema
+    source_columns = [name for name in schema.names if name != OBS_VLA_TOKENS]
+    width = int(tokens.shape[1])
+    row = 0
+    for source in sorted((root / DATA_DIR).glob("*/*.parquet")):
+        target = output_dir / source.relative_to(root)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with pq.ParquetWriter(target, schema=schema, compression="snappy", use_dictionary=True) as writer:
+            for batch in pq.ParquetFile(source).iter_batches(batch_size=rows_per_batch, columns=source_columns):
+                values = pa.array(np.ascontiguousarray(tokens[row : row + batch.num_rows]).reshape(-1))
+                table = pa.Table.from_batches([batch]).append_column(
+                    OBS_VLA_TOKENS, pa.FixedSizeListArray.from_arrays(values, width)
+                )
+                writer.write_table(table.select(schema.names).cast(schema))
+                row += batch.num_rows
+    _copy_episodes_metadata_and_stats(dataset, new_meta)
+    if kept_videos:
+        _copy_videos(dataset, new_meta, exclude_keys=removed)
+
+
 def _folder_size_mb(root: Path) -> float:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file()) / 2**20
 
@@ -497,7 +561,6 @@ def cache_tokens(cfg: CacheTokensConfig, command: str | None = None) -> Path:
 
     ``command``: the command line to record in the sidecar.
     """
-    from lerobot.datasets.dataset_tools import modify_features
     from lerobot.datasets.io_utils import load_stats, write_stats
 
     began = time.perf_counter()
@@ -546,16 +609,10 @@ def cache_tokens(cfg: CacheTokensConfig, command: str | None = None) -> Path:
         staged = staging / "dataset"
         info = {"dtype": "float32", "shape": (width,), "names": None}
         removed = list(dataset.meta.video_keys) if cfg.drop_videos else []
-        modify_features(
-            dataset,
-            add_features={OBS_VLA_TOKENS: (tokens, info)},
-            remove_features=removed or None,
-            output_dir=staged,
-            repo_id=cfg.output.repo_id,
-        )
+        write_token_dataset(dataset, tokens, info, removed, staged, cfg.output.repo_id)
         del tokens
         all_stats = load_stats(staged) or {}
-        all_stats[OBS_VLA_TOKENS] = stats  # modify_features computes no stats for new columns
+        all_stats[OBS_VLA_TOKENS] = stats  # the per-episode stats stay the source's (module docstring)
         write_stats(all_stats, staged)
         extra = {
             "videos_dropped": removed,
