@@ -129,10 +129,31 @@ def video_file_groups(episodes: pd.DataFrame, video_keys: list[str]) -> list[tup
     return groups
 
 
+def episode_meta_files(root: Path, episodes: np.ndarray) -> list[str]:
+    """The ``meta/episodes`` file (relative to ``root``) that holds each of ``episodes``' rows, read from the files.
+
+    Not from the ``meta/episodes/{chunk,file}_index`` columns: ``lerobot-edit-dataset --operation.type=merge``
+    (LeRobot 0.6) writes the merged rows into new files but keeps the sources' values in those columns,
+    so a merge of sources with several episode files names files that do not exist.
+    """
+    import pyarrow.parquet as pq
+
+    where: dict[int, str] = {}
+    for path in sorted((root / "meta" / "episodes").glob("*/*.parquet")):
+        relative = path.relative_to(root).as_posix()
+        for index in pq.read_table(path, columns=["episode_index"]).column("episode_index").to_pylist():
+            where.setdefault(int(index), relative)
+    missing = [int(e) for e in episodes if int(e) not in where]
+    if missing:
+        raise FileNotFoundError(
+            f"{root / 'meta' / 'episodes'} holds no row for episode(s) {missing[:10]}: the dataset's metadata "
+            "is incomplete (re-create or re-merge the dataset)"
+        )
+    return [where[int(e)] for e in episodes]
+
+
 def episodes_table(source_meta: Any) -> pd.DataFrame:
     """The per-episode facts the workers need, from a ``LeRobotDatasetMetadata``, as a DataFrame."""
-    from lerobot.datasets.utils import DEFAULT_EPISODES_PATH
-
     meta = source_meta
     table = meta.episodes.select_columns([c for c in meta.episodes.column_names if not c.startswith("stats/")])
     frame = table.to_pandas()
@@ -143,10 +164,7 @@ def episodes_table(source_meta: Any) -> pd.DataFrame:
             meta.data_path.format(chunk_index=int(c), file_index=int(f))
             for c, f in zip(frame["data/chunk_index"], frame["data/file_index"], strict=True)
         ],
-        "meta_file": [
-            DEFAULT_EPISODES_PATH.format(chunk_index=int(c), file_index=int(f))
-            for c, f in zip(frame["meta/episodes/chunk_index"], frame["meta/episodes/file_index"], strict=True)
-        ],
+        "meta_file": episode_meta_files(Path(meta.root), frame["episode_index"].to_numpy()),
     }
     for key in meta.video_keys:
         chunks, files = frame[f"videos/{key}/chunk_index"], frame[f"videos/{key}/file_index"]
