@@ -1,4 +1,4 @@
-"""One closed-loop episode of a `minivla` checkpoint, traced: what it sees, what it reads, what it does.
+"""One closed-loop episode of a `minivla` checkpoint (or AHEAD around one), traced: what it sees, reads, does.
 
     .venv/bin/python benchmarks/minivla_trace.py --policy.path CKPT --env dyn_conveyor --seed 50000 \\
         [--speed 0] [--every 10] [--steps 300] [--out trace.json]
@@ -10,6 +10,10 @@ TCP project to through the checkpoint's ``keypoint_camera_*`` (when it has them)
 relative to the TCP and the gripper command (and, with the camera readout, its voted object height). The
 policy runs through the checkpoint's processors exactly as in
 ``benchmarks/policy_success.py``; use probe seeds (not the evaluation seeds 100000..) for diagnosis.
+
+For an ``ahead`` checkpoint (paper Section 4) the head's reading is that of the spliced, predicted grid the
+frozen decoder is given; the trace adds what the VLA alone reads from the current frame, the realized
+horizon ``K`` and ``|S|``.
 """
 
 from __future__ import annotations
@@ -39,14 +43,24 @@ def trace(args: argparse.Namespace) -> list[dict]:
     cell = {"policy_path": args.policy_path, "n_action_steps_override": None, "device": "cpu"}
     env_cfg = policy_success.make_env_config(args.env, args.speed, "constant", None, None)
     _, policy, pre, post, env_pre, _ = policy_success._load_policy(cell, env_cfg)
-    if policy.name != "minivla" or policy.model.object_head is None:
-        raise SystemExit(f"minivla_trace: {args.policy_path} is not a minivla checkpoint with an object head")
-    model = policy.model
+    ahead = policy.name == "ahead"
+    model = policy.backbone.policy.model if ahead else getattr(policy, "model", None)
+    if policy.name not in ("minivla", "ahead") or model.object_head is None:
+        raise SystemExit(
+            f"minivla_trace: {args.policy_path} is neither a minivla checkpoint with an object head nor an ahead "
+            "checkpoint around one"
+        )
     seen: dict[str, np.ndarray] = {}
-    decode = model.decode_actions
+    decode, encode = model.decode_actions, model.encode_patches
+
+    def encoding(images):  # AHEAD: the current frame's tokens, before the world model replaces some
+        seen["current_tokens"] = encode(images)
+        return seen["current_tokens"]
 
     def reading(tokens, instruction, state, located=None):  # what the decoder is given, recorded on the way
         seen["head"] = model.locate_object(tokens, state)[0].numpy()
+        if ahead:  # what the frozen VLA alone would read from the current frame
+            seen["head_current"] = model.locate_object(seen["current_tokens"], state)[0].numpy()
         if isinstance(model.object_head, ObjectVotingHead):  # its voted cup and TCP positions
             seen["keypoints"] = model.object_head.points(tokens)[0].numpy()
             if model.object_head.geometric:  # the camera readout's voted object height
@@ -56,6 +70,8 @@ def trace(args: argparse.Namespace) -> list[dict]:
         return decode(tokens, instruction, state, located)
 
     model.decode_actions = reading
+    if ahead:
+        model.encode_patches = encoding
     env = make_dynamic_scene_env(args.env, speed_cm_s=args.speed)
     observation, _ = env.reset(seed=args.seed)
     policy.reset()
@@ -92,6 +108,15 @@ def trace(args: argparse.Namespace) -> list[dict]:
                     line += (
                         f"\n    kp0 {np.round(seen['keypoints'][0], 2)} cup at {np.round(projected[0], 2)}"
                         f"  kp1 {np.round(seen['keypoints'][1], 2)} tcp at {np.round(projected[1], 2)} (row, col)"
+                    )
+                if ahead:
+                    diagnostics = policy.last_diagnostics
+                    row["head_offset_current"] = seen["head_current"].round(4).tolist()
+                    row["horizon"] = int(diagnostics.horizon[0])
+                    row["selected"] = int(diagnostics.selected[0])
+                    line += (
+                        f"\n    VLA alone reads {np.round(seen['head_current'], 3)}; predicted K={row['horizon']}, "
+                        f"|S|={row['selected']}"
                     )
                 if "height" in seen:
                     row["head_height_m"] = round(seen["height"], 4)
