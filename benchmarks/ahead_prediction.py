@@ -106,7 +106,7 @@ def ahead_predictions(
     )
     current = gather_tokens(tokens, index)
     grids = [
-        splice(tokens, model.alignment(model.decoder(means[:, k], current, index)), index, keep)
+        splice(tokens, model.alignment(model.decode_tokens(means[:, k], z, current, index)), index, keep)
         for k in range(means.shape[1])
     ]
     selected = torch.zeros(tokens.shape[:2], dtype=torch.bool, device=tokens.device)

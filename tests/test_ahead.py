@@ -305,3 +305,25 @@ def test_a_relative_action_backbone_gets_absolute_targets(tmp_path):
     training = training_batch()
     training[ACTION] = torch.randn(3, 5)  # a dataset action rides along in world-model batches: left untouched
     torch.testing.assert_close(pre(training)[ACTION], training[ACTION])
+
+
+def test_difference_decoding_is_persistence_at_the_current_latent_and_trains(backbone_path):
+    torch.manual_seed(0)
+    difference = AheadPolicy(ahead_config(backbone_path, decoder_difference=True))
+    model = difference.model
+    current, index = torch.randn(2, 5, TOKEN_DIM), torch.randint(0, 196, (2, 5))
+    z, z_later = torch.randn(2, 16), torch.randn(2, 16)
+    torch.testing.assert_close(model.decode_tokens(z, z, current, index), current, rtol=0, atol=1e-6)
+    moved = model.decode_tokens(z_later, z, current, index)
+    expected = current + model.decoder(z_later, current, index) - model.decoder(z, current, index)
+    torch.testing.assert_close(moved, expected)
+    absolute = AheadPolicy(ahead_config(backbone_path))
+    absolute.model.load_state_dict(model.state_dict())
+    torch.testing.assert_close(
+        absolute.model.decode_tokens(z_later, z, current, index), model.decoder(z_later, current, index)
+    )
+    difference.set_stage("world_model")
+    loss, _ = difference.forward(training_batch())
+    loss.backward()
+    assert torch.isfinite(loss) and model.decoder.net[0].weight.grad.abs().sum() > 0
+    assert model.encoder.input.weight.grad.abs().sum() > 0

@@ -51,6 +51,10 @@ class AheadConfig(PreTrainedConfig):
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
     decoder_hidden, alignment_hidden: MLP widths.
+    decoder_difference: decode the predicted tokens as ``v_t + g_dec(z_{t+k}) - g_dec(z_t)`` (our choice
+        where the paper is silent; ``AheadWorldModel.decode_tokens``): the decoder's reconstruction
+        error cancels, so small horizons cannot fall behind persistence through it. False (the default,
+        as checkpoints trained before it was added): ``g_dec(z_{t+k})``.
     execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
         (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
     fps: control rate (dt = 1/fps in the kinematic update V_k = V_0 + A k dt).
@@ -130,6 +134,7 @@ class AheadConfig(PreTrainedConfig):
     # Decoder and alignment (Appendix A Eqs. decoder, grid-reassembly; "Feature Alignment Layer")
     decoder_hidden: int = 512
     alignment_hidden: int = 256
+    decoder_difference: bool = False
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
     dropout: float = 0.0

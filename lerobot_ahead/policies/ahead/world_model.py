@@ -135,6 +135,18 @@ class AheadWorldModel(nn.Module):
         v_k = kinematic_velocity(velocity, acceleration, k, self.config.dt)
         return self.dynamics.motion(self.motion_features(v_k, acceleration), selection.index, selection.keep)
 
+    def decode_tokens(self, latent: Tensor, z_now: Tensor, current: Tensor, index: Tensor) -> Tensor:
+        """Selected tokens ``(B, S, d)`` at the latent ``latent (B, d_z)`` (App. A Eq. decoder).
+
+        ``decoder_difference``: ``v_t + g_dec(z_{t+k}) - g_dec(z_t)`` with ``z_now = z_t``, the change
+        between two decodings added to the observed tokens, so the decoder's own reconstruction error
+        cancels and ``z_{t+k} = z_t`` gives back ``v_t`` exactly (persistence); otherwise ``g_dec(z_{t+k})``.
+        """
+        decoded = self.decoder(latent, current, index)
+        if not self.config.decoder_difference:
+            return decoded
+        return current + decoded - self.decoder(z_now, current, index)
+
     # ----- inference -----
     def rollout_latents(
         self,
@@ -202,7 +214,7 @@ class AheadWorldModel(nn.Module):
         )
         final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
         current = gather_tokens(tokens, index)
-        predicted = self.alignment(self.decoder(final, current, index))
+        predicted = self.alignment(self.decode_tokens(final, z, current, index))
         return Prediction(splice(tokens, predicted, index, keep), horizon, uncertainty, selection, saliency)
 
     @torch.no_grad()
@@ -217,7 +229,7 @@ class AheadWorldModel(nn.Module):
             z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None
         )
         current = gather_tokens(tokens, index)
-        decoded = [self.decoder(means[:, k], current, index) for k in range(means.shape[1])]
+        decoded = [self.decode_tokens(means[:, k], z, current, index) for k in range(means.shape[1])]
         return torch.stack(decoded, 1), selection
 
     # ----- training -----
@@ -283,7 +295,7 @@ class AheadWorldModel(nn.Module):
             condition = self.condition(velocity_noise(v0, cfg.velocity_noise), acc, k, selection)
             fm, estimate = self.dynamics.loss(targets[:, k - 1], previous, condition)
             fm_terms.append(fm)
-            rec_terms.append(token_error(self.decoder(estimate, current, index), true_tokens[:, k]))
+            rec_terms.append(token_error(self.decode_tokens(estimate, z0, current, index), true_tokens[:, k]))
             previous = targets[:, k - 1]
         future_valid = valid[:, 1:].to(tokens.dtype)  # (B, K)
         if sample_weight is not None:
@@ -296,7 +308,7 @@ class AheadWorldModel(nn.Module):
         pick = torch.randint(1, horizon + 1, (b,), device=tokens.device)
         rows = torch.arange(b, device=tokens.device)
         z_pick = self.encoder(selected[rows, pick], index, keep)
-        ae = token_error(self.decoder(z_pick, current, index), true_tokens[rows, pick])
+        ae = token_error(self.decode_tokens(z_pick, z0, current, index), true_tokens[rows, pick])
         ae_valid = valid[rows, pick].to(tokens.dtype)
         if sample_weight is not None:
             ae_valid = ae_valid * sample_weight
