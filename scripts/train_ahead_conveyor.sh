@@ -1,15 +1,22 @@
 #!/usr/bin/env bash
 # The shipped AHEAD checkpoint for dyn_conveyor, end to end (docs/ahead.md):
 #   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [ALIGN_STEPS=150]
+# A finished world-model stage (outputs/train/ahead_conveyor_wm) is reused; the alignment stage always reruns.
 # Needs data/dyn_conveyor_ahead_tokens (bash scripts/make_ahead_conveyor_data.sh record && ... encode) and the
 # frozen VLA at checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm_steps=${1:-800}
 align_steps=${2:-150}
-rm -rf outputs/train/ahead_conveyor_wm outputs/train/ahead_conveyor_align
-.venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml --steps="$wm_steps" \
-  --policy.scheduler_decay_steps="$wm_steps" --save_freq="$wm_steps"
+wm=outputs/train/ahead_conveyor_wm/checkpoints/last/pretrained_model
+if [ -f "$wm/model.safetensors" ]; then  # a finished world-model stage is kept: delete the folder to retrain it
+  echo "world-model stage already trained: $wm"
+else
+  rm -rf outputs/train/ahead_conveyor_wm
+  .venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml --steps="$wm_steps" \
+    --policy.scheduler_decay_steps="$wm_steps" --save_freq="$wm_steps"
+fi
+rm -rf outputs/train/ahead_conveyor_align
 .venv/bin/lerobot-train --config_path=configs/ahead/alignment_conveyor.yaml --steps="$align_steps" \
   --save_freq="$align_steps" --policy.path=outputs/train/ahead_conveyor_wm/checkpoints/last/pretrained_model \
   --policy.stage=alignment --policy.scheduler_warmup_steps=20 --policy.scheduler_decay_steps="$align_steps"

@@ -327,3 +327,58 @@ def test_difference_decoding_is_persistence_at_the_current_latent_and_trains(bac
     loss.backward()
     assert torch.isfinite(loss) and model.decoder.net[0].weight.grad.abs().sum() > 0
     assert model.encoder.input.weight.grad.abs().sum() > 0
+
+
+def test_lerobot_train_fine_tune_overrides_leave_the_vla_statistics_and_raw_tokens(tmp_path):
+    """lerobot-train --policy.path=<ahead checkpoint> writes the training dataset's statistics into LeRobot's
+    standard (un)normalizer steps; AHEAD's state, action, tokens and motion must not change with them."""
+    from lerobot.processor import PolicyProcessorPipeline
+    from lerobot.processor.converters import policy_action_to_transition, transition_to_policy_action
+    from test_minivla import tiny_config
+
+    from lerobot_ahead.policies.ahead.processor_ahead import make_ahead_pre_post_processors
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    vla_stats = {
+        OBS_STATE: {"mean": torch.ones(12), "std": 2 * torch.ones(12)},
+        ACTION: {"mean": 0.5 * torch.ones(5), "std": 3 * torch.ones(5)},
+    }
+    backbone = tmp_path / "vla"
+    for part in (MiniVLAPolicy(tiny_config()), *make_minivla_pre_post_processors(tiny_config(), vla_stats)):
+        part.save_pretrained(backbone)
+    config = ahead_config(str(backbone))
+    checkpoint = tmp_path / "ahead"
+    for part in make_ahead_pre_post_processors(config):
+        part.save_pretrained(checkpoint)
+    dataset_stats = {  # what lerobot-train passes: the world-model dataset's numbers for every feature
+        key: {"mean": torch.full(feature.shape, 7.0), "std": torch.full(feature.shape, 5.0)}
+        for key, feature in {**config.input_features, **config.output_features}.items()
+    }
+    features = {**config.input_features, **config.output_features}
+    pre = PolicyProcessorPipeline.from_pretrained(
+        checkpoint,
+        config_filename="policy_preprocessor.json",
+        overrides={
+            "normalizer_processor": {
+                "stats": dataset_stats, "features": features, "norm_map": config.normalization_mapping
+            }
+        },
+    )  # fmt: skip
+    post = PolicyProcessorPipeline.from_pretrained(
+        checkpoint,
+        config_filename="policy_postprocessor.json",
+        overrides={
+            "unnormalizer_processor": {
+                "stats": dataset_stats, "features": config.output_features, "norm_map": config.normalization_mapping
+            }
+        },
+        to_transition=policy_action_to_transition,
+        to_output=transition_to_policy_action,
+    )  # fmt: skip
+    batch = training_batch(b=2, t=1)
+    out = pre(dict(batch))
+    torch.testing.assert_close(out[OBS_STATE], (batch[OBS_STATE] - 1) / 2)
+    torch.testing.assert_close(out[OBS_VLA_TOKENS], batch[OBS_VLA_TOKENS])
+    torch.testing.assert_close(out[VELOCITY], batch[VELOCITY])
+    torch.testing.assert_close(post(torch.ones(2, 5)), torch.full((2, 5), 3.5))

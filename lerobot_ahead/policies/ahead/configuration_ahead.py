@@ -85,13 +85,14 @@ class AheadConfig(PreTrainedConfig):
     n_action_steps: int = 1
     execution_mode: str = "retarget"
     fps: float = 30.0
+    # IDENTITY throughout: the frozen VLA's own state/action statistics are applied by processor_ahead's
+    # ahead_vla_(un)normalizer steps, whatever lerobot-train writes into LeRobot's standard steps; tokens
+    # and motion are read raw (the world model works in the VLA's feature space, Section 4.2).
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
             "VISUAL": NormalizationMode.IDENTITY,
-            # state/action use the frozen VLA's own statistics (processor_ahead); tokens and motion are
-            # read raw (the world model works in the VLA's feature space, Section 4.2).
-            "STATE": NormalizationMode.MEAN_STD,
-            "ACTION": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.IDENTITY,
+            "ACTION": NormalizationMode.IDENTITY,
         }
     )
 
@@ -163,6 +164,14 @@ class AheadConfig(PreTrainedConfig):
         if self.execution_mode not in EXECUTION_MODES:
             raise ValueError(
                 f"--policy.execution_mode={self.execution_mode!r} is not known; valid: {', '.join(EXECUTION_MODES)}"
+            )
+        not_identity = {k: v for k, v in self.normalization_mapping.items() if v != NormalizationMode.IDENTITY}
+        if not_identity:
+            raise ValueError(
+                f"--policy.normalization_mapping must be IDENTITY for every feature type, got {not_identity}: AHEAD "
+                "normalizes state and action with the frozen VLA's statistics in its own processor steps "
+                "(processor_ahead.py); a checkpoint saved before that split needs its config.json mapping set to "
+                "IDENTITY and its processors rebuilt with make_ahead_pre_post_processors"
             )
         if self.execution_mode == "retarget":
             self.n_action_steps = 1

@@ -8,24 +8,52 @@ the world model works in the VLA's raw feature space (Section 4.2), motion is sc
 A VLA trained on relative actions (``use_relative_actions``) gets LeRobot's absolute-action step
 here too, with the VLA's settings, so the decoded chunk becomes absolute targets (decoded action +
 current state) as the VLA's own postprocessor would.
+
+The VLA's statistics live in steps of their own, ``ahead_vla_normalizer`` and ``ahead_vla_unnormalizer``
+(:class:`VLANormalizerProcessorStep`, :class:`VLAUnnormalizerProcessorStep`). LeRobot's standard
+``normalizer_processor`` / ``unnormalizer_processor`` steps stay in the pipelines as identities (the
+config's ``normalization_mapping`` is IDENTITY throughout): ``lerobot-train --policy.path=<checkpoint>``
+(the alignment stage, any fine-tuning) overwrites those two steps' statistics with the training
+dataset's and their mapping with the config's, which for AHEAD would normalize the cached tokens and
+motion and the VLA's state with the world-model dataset's numbers. Measured before this split: an
+alignment run from the world-model checkpoint saved the conveyor dataset's absolute-action statistics
+for a relative-action VLA, and its targets landed 0.5-1.7 m from the hand.
 """
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
-from lerobot.configs.types import FeatureType
+from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.processor import (
+    AbsoluteActionsProcessorStep,
     NormalizerProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
+    ProcessorStepRegistry,
     RelativeActionsProcessorStep,
+    UnnormalizerProcessorStep,
     make_default_policy_processor_steps,
+    make_policy_processor_pipelines,
 )
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_ahead.backbones.interface import BackboneError
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
-from lerobot_ahead.policies.processor_pipelines import pipelines_with_relative_actions
+
+VLA_NORM_MAP = {FeatureType.STATE: NormalizationMode.MEAN_STD, FeatureType.ACTION: NormalizationMode.MEAN_STD}
+
+
+@dataclass
+@ProcessorStepRegistry.register(name="ahead_vla_normalizer")
+class VLANormalizerProcessorStep(NormalizerProcessorStep):
+    """``observation.state`` normalized with the frozen VLA's statistics (module docstring)."""
+
+
+@dataclass
+@ProcessorStepRegistry.register(name="ahead_vla_unnormalizer")
+class VLAUnnormalizerProcessorStep(UnnormalizerProcessorStep):
+    """``action`` unnormalized with the frozen VLA's statistics (module docstring)."""
 
 
 def _backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
@@ -62,17 +90,37 @@ def make_ahead_pre_post_processors(
     del dataset_stats  # the frozen VLA's statistics, never the world-model dataset's (module docstring)
     backbone = _backbone_preprocessor(config)  # read once: statistics and relative-action settings
     stats = backbone_statistics(config, backbone)
-    for key, feature in config.input_features.items():
-        if feature.type is FeatureType.STATE and key != OBS_STATE:
-            stats.pop(key, None)  # tokens and motion stay raw
-    steps = make_default_policy_processor_steps(config, stats, normalizer_device=config.device)
+    # LeRobot's standard steps, identities (normalization_mapping is IDENTITY), for lerobot-train to override
+    steps = make_default_policy_processor_steps(config, None, normalizer_device=config.device)
+    state = config.input_features.get(
+        OBS_STATE, PolicyFeature(FeatureType.STATE, tuple(stats[OBS_STATE]["mean"].shape))
+    )
+    action = config.output_features[ACTION]
+    vla_in = VLANormalizerProcessorStep(
+        features={OBS_STATE: state}, norm_map=VLA_NORM_MAP, stats={OBS_STATE: stats[OBS_STATE]}, device=config.device
+    )
+    vla_out = VLAUnnormalizerProcessorStep(
+        features={ACTION: action}, norm_map=VLA_NORM_MAP, stats={ACTION: stats[ACTION]}
+    )
     backbone_relative = backbone_relative_actions(backbone)
-    relative = None
+    relative: list[RelativeActionsProcessorStep] = []
+    absolute: list[AbsoluteActionsProcessorStep] = []
     if backbone_relative is not None:
         # Disabled: it only remembers the state it saw (AHEAD's training batches hold no action chunk for the VLA;
         # its losses are in token space), and the absolute step adds that state to the decoded relative action.
-        relative = RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))
-    return pipelines_with_relative_actions(steps, relative, absolute=True)
+        relative = [RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))]
+        absolute = [AbsoluteActionsProcessorStep(enabled=True, relative_step=relative[0])]
+    return make_policy_processor_pipelines(
+        input_steps=[
+            steps.rename_observations,
+            steps.add_batch_dim,
+            *relative,
+            steps.to_device,
+            steps.normalize,
+            vla_in,
+        ],
+        output_steps=[steps.unnormalize, vla_out, *absolute, steps.to_cpu],
+    )
 
 
 def backbone_relative_actions(pipeline: PolicyProcessorPipeline) -> RelativeActionsProcessorStep | None:
