@@ -382,3 +382,42 @@ def test_lerobot_train_fine_tune_overrides_leave_the_vla_statistics_and_raw_toke
     torch.testing.assert_close(out[OBS_VLA_TOKENS], batch[OBS_VLA_TOKENS])
     torch.testing.assert_close(out[VELOCITY], batch[VELOCITY])
     torch.testing.assert_close(post(torch.ones(2, 5)), torch.full((2, 5), 3.5))
+
+
+def test_future_aim_alignment_target_is_the_aim_at_t_plus_k_relative_to_now(tmp_path):
+    """For a relative-action VLA: pi(v_{t+k}, s_{t+k}) + (s_{t+k} - s_t) std_s / std_a on the relative dims."""
+    from test_minivla import tiny_config
+
+    from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+    from lerobot_ahead.policies.minivla.processor_minivla import make_minivla_pre_post_processors
+
+    vla = tiny_config(use_relative_actions=True)
+    vla.action_feature_names = ["target_x", "target_y", "target_z", "target_yaw", "gripper"]
+    stats = {
+        OBS_STATE: {"mean": torch.zeros(12), "std": 2 * torch.ones(12)},
+        ACTION: {"mean": torch.zeros(5), "std": 0.5 * torch.ones(5)},
+    }
+    torch.manual_seed(0)
+    for part in (MiniVLAPolicy(vla), *make_minivla_pre_post_processors(vla, stats)):
+        part.save_pretrained(tmp_path)
+    policy = AheadPolicy(ahead_config(str(tmp_path), alignment_target="future_aim", stage="alignment"))
+    batch = training_batch()
+    tokens = batch[OBS_VLA_TOKENS].view(3, 4, 196, TOKEN_DIM)
+    instruction = policy.backbone.encode_instruction([TASK] * 3)
+    now, future = batch[OBS_STATE][:, 0], batch[OBS_STATE][:, 2]
+    target = policy.alignment_target_actions(tokens[:, 2], instruction, now, future)
+    plain = policy.backbone.decode_actions(tokens[:, 2], instruction, future)
+    shift = torch.zeros(3, 5)
+    shift[:, :4] = (future[:, :4] - now[:, :4]) * 2 / 0.5  # the gripper is excluded from relative actions
+    torch.testing.assert_close(target, plain + shift[:, None])
+    policy.config.alignment_target = "current_state"
+    torch.testing.assert_close(
+        policy.alignment_target_actions(tokens[:, 2], instruction, now, future),
+        policy.backbone.decode_actions(tokens[:, 2], instruction, now),
+    )
+    policy.config.alignment_target = "future_aim"
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and policy.model.alignment.net[0].weight.grad is not None
+    with pytest.raises(ValueError, match="alignment_target='tomorrow'"):
+        ahead_config(str(tmp_path), alignment_target="tomorrow")

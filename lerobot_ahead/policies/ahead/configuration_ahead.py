@@ -20,6 +20,7 @@ from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 BACKBONE_ADAPTERS = ("minivla",)
 STAGES = ("world_model", "alignment")
 EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
+ALIGNMENT_TARGETS = ("current_state", "future_aim")
 
 
 @PreTrainedConfig.register_subclass("ahead")
@@ -51,6 +52,11 @@ class AheadConfig(PreTrainedConfig):
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
     decoder_hidden, alignment_hidden: MLP widths.
+    alignment_target: what the alignment stage's action target (Eq. alignment-loss) decodes the real future
+        tokens ``v_{t+k}`` with (the paper's decoder reads no proprioception; ours does, so the state is our
+        choice): ``current_state`` (default) the state at ``t``; ``future_aim`` the state at ``t+k``, and for a
+        VLA with relative actions the aim re-expressed relative to the state at ``t`` (``v_{t+k}``'s hand and
+        ``s_{t+k}`` agree, as in the VLA's training; AheadPolicy.alignment_target_actions).
     decoder_difference: decode the predicted tokens as ``v_t + g_dec(z_{t+k}) - g_dec(z_t)`` (our choice
         where the paper is silent; ``AheadWorldModel.decode_tokens``): the decoder's reconstruction
         error cancels, so small horizons cannot fall behind persistence through it. False (the default,
@@ -136,6 +142,7 @@ class AheadConfig(PreTrainedConfig):
     decoder_hidden: int = 512
     alignment_hidden: int = 256
     decoder_difference: bool = False
+    alignment_target: str = "current_state"
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
     dropout: float = 0.0
@@ -161,6 +168,11 @@ class AheadConfig(PreTrainedConfig):
             )
         if self.stage not in STAGES:
             raise ValueError(f"--policy.stage={self.stage!r} is not known; valid: {', '.join(STAGES)}")
+        if self.alignment_target not in ALIGNMENT_TARGETS:
+            raise ValueError(
+                f"--policy.alignment_target={self.alignment_target!r} is not known; "
+                f"valid: {', '.join(ALIGNMENT_TARGETS)}"
+            )
         if self.execution_mode not in EXECUTION_MODES:
             raise ValueError(
                 f"--policy.execution_mode={self.execution_mode!r} is not known; valid: {', '.join(EXECUTION_MODES)}"

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import torch
 from lerobot.policies.pretrained import PreTrainedPolicy
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone, InstructionEmbedding
@@ -185,7 +185,7 @@ class AheadPolicy(PreTrainedPolicy):
         instruction = self.instruction(batch)
         if self.config.stage == "alignment":
             state = batch[OBS_STATE]
-            state = state[:, 0] if state.ndim == 3 else state
+            state = state if state.ndim == 3 else state[:, None].expand(-1, tokens.shape[1], -1)  # (B, T, S)
             loss = self.alignment_loss(tokens, velocity, acceleration, valid, instruction, state)
             return loss, {"alignment": loss.item()}
         weight = self.sample_weight(batch)
@@ -214,7 +214,11 @@ class AheadPolicy(PreTrainedPolicy):
         instruction: InstructionEmbedding,
         state: Tensor,
     ) -> Tensor:
-        """Eq. alignment-loss: ``|| pi(splice(g_align(v^_{t+k}))) - pi(v_{t+k}) ||^2`` for a random k per sample."""
+        """Eq. alignment-loss: ``|| pi(splice(g_align(v^_{t+k}))) - pi(v_{t+k}) ||^2`` for a random k per sample.
+
+        ``state (B, T, S)``: normalized states of frames t..t+K; the prediction is decoded with the state at
+        ``t`` (as at inference), the target as ``config.alignment_target`` says.
+        """
         b, horizon = tokens.shape[0], tokens.shape[1] - 1
         k = torch.randint(1, horizon + 1, (b,), device=tokens.device)
         rows = torch.arange(b, device=tokens.device)
@@ -222,12 +226,53 @@ class AheadPolicy(PreTrainedPolicy):
             decoded, selection = self.model.decoded_rollout(
                 tokens[:, 0], velocity[:, 0], acceleration[:, 0], instruction, horizon
             )  # (B, K, S, d)
-            target = self.backbone.decode_actions(tokens[rows, k], instruction, state)
+            target = self.alignment_target_actions(tokens[rows, k], instruction, state[:, 0], state[rows, k])
         predicted = splice(tokens[:, 0], self.model.alignment(decoded[rows, k - 1]), selection.index, selection.keep)
-        actions = self.backbone.decode_actions(predicted, instruction, state)
+        actions = self.backbone.decode_actions(predicted, instruction, state[:, 0])
         error = (actions - target).pow(2).mean((1, 2))
         weight = valid[rows, k].to(error.dtype)
         return (error * weight).sum() / weight.sum().clamp(min=1.0)
+
+    def alignment_target_actions(
+        self, future_tokens: Tensor, instruction: InstructionEmbedding, state_now: Tensor, state_future: Tensor
+    ) -> Tensor:
+        """The alignment stage's target chunk (normalized, as the frozen decoder outputs it) for ``future_tokens``.
+
+        ``current_state``: ``pi(v_{t+k}, s_t)``. ``future_aim``: ``pi(v_{t+k}, s_{t+k})``, plus for the VLA's
+        relative dimensions ``(s_{t+k} - s_t) / std_action`` (raw state difference), so that the chunk, made
+        absolute with ``s_t`` as at inference, is the aim the VLA had at ``t+k``: ``s_{t+k} + its relative action``.
+        """
+        if self.config.alignment_target == "current_state":
+            return self.backbone.decode_actions(future_tokens, instruction, state_now)
+        actions = self.backbone.decode_actions(future_tokens, instruction, state_future)
+        scale, dims = self._future_aim_scale()
+        if dims == 0:
+            return actions
+        shift = torch.zeros(actions.shape[0], actions.shape[-1], dtype=actions.dtype, device=actions.device)
+        shift[:, :dims] = (state_future[:, :dims] - state_now[:, :dims]) * scale.to(actions)
+        return actions + shift[:, None, :]
+
+    def _future_aim_scale(self) -> tuple[Tensor, int]:
+        """``mask * std_state / std_action`` over the VLA's relative action dims (read once from its preprocessor)."""
+        if getattr(self, "_aim_scale", None) is None:
+            from lerobot_ahead.policies.ahead.processor_ahead import (
+                backbone_preprocessor,
+                backbone_relative_actions,
+                backbone_statistics,
+            )
+
+            pipeline = backbone_preprocessor(self.config)
+            relative = backbone_relative_actions(pipeline)
+            if relative is None:  # absolute actions: the aim at t+k is the chunk itself
+                self._aim_scale = (torch.zeros(0), 0)
+            else:
+                stats = backbone_statistics(self.config, pipeline)
+                action_std = torch.as_tensor(stats[ACTION]["std"], dtype=torch.float32).flatten()
+                state_std = torch.as_tensor(stats[OBS_STATE]["std"], dtype=torch.float32).flatten()
+                mask = torch.tensor(relative._build_mask(action_std.numel()), dtype=torch.float32)
+                dims = min(mask.numel(), state_std.numel())
+                self._aim_scale = (mask[:dims] * state_std[:dims] / action_std[:dims].clamp(min=1e-8), dims)
+        return self._aim_scale
 
     # ----- inference -----
     @torch.no_grad()

@@ -56,7 +56,7 @@ class VLAUnnormalizerProcessorStep(UnnormalizerProcessorStep):
     """``action`` unnormalized with the frozen VLA's statistics (module docstring)."""
 
 
-def _backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
+def backbone_preprocessor(config: AheadConfig) -> PolicyProcessorPipeline:
     try:
         pipeline = PolicyProcessorPipeline.from_pretrained(
             config.backbone_path, config_filename="policy_preprocessor.json", revision=config.backbone_revision
@@ -88,7 +88,7 @@ def make_ahead_pre_post_processors(
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
     del dataset_stats  # the frozen VLA's statistics, never the world-model dataset's (module docstring)
-    backbone = _backbone_preprocessor(config)  # read once: statistics and relative-action settings
+    backbone = backbone_preprocessor(config)  # read once: statistics and relative-action settings
     stats = backbone_statistics(config, backbone)
     # LeRobot's standard steps, identities (normalization_mapping is IDENTITY), for lerobot-train to override
     steps = make_default_policy_processor_steps(config, None, normalizer_device=config.device)

@@ -1,0 +1,156 @@
+"""What the frozen VLA reads from AHEAD's predicted grid, against the current and the real future grid.
+
+    .venv/bin/python benchmarks/ahead_readout_probe.py --policy.path CKPT \\
+        --dataset.repo_id local/dyn_conveyor_ahead_tokens --dataset.root data/dyn_conveyor_ahead_tokens \\
+        --episodes 9 29 49 69 89 109 [--horizon 8] [--every 12] [--out docs/benchmarks/ahead_readout_probe.json]
+
+Paper: Section 4 (the predicted tokens are spliced into the grid the frozen decoder reads) and Appendix A
+"Feature Alignment Layer". For a backbone whose decoder locates the object from the tokens (`minivla` with an
+object head, ``locate_object``), on token-cached frames ``t`` of held-out episodes, four grids go through
+that reading: the current tokens ``v_t``, the real future tokens ``v_{t+K}``, AHEAD's grid predicted ``K``
+steps ahead before the alignment layer, and after it. Each reading (object minus TCP, metres) is compared
+with the true offset at ``t`` from the dataset's ``privileged.object_position`` and the state's TCP. The
+alignment stage trains towards the decoder's output on ``v_{t+K}`` with the state at ``t``; for a VLA that
+reads its own hand from the image, that target carries the hand's motion over the horizon, and this probe
+shows how much of it the alignment layer learned. Prints a table, writes JSON (mean absolute error per axis
+with its standard error over frames, and the mean reading).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned")
+OBJECT_KEY = "privileged.object_position"
+
+
+def readings(policy, pre, item: dict, horizon: int, generator: torch.Generator) -> dict[str, np.ndarray]:
+    """The object head's offset reading of the four grids of one dataset item (module docstring)."""
+    from lerobot_ahead.policies.ahead.decoder import splice
+    from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
+    from lerobot_ahead.policies.ahead.saliency import gather_tokens
+
+    backbone, model = policy.backbone, policy.model
+    vla = backbone.policy.model
+    n, d = backbone.grid.num_patches, backbone.token_dim
+    tokens = item[OBS_VLA_TOKENS].view(2, n, d)
+    velocity = item[policy.velocity_key].view(1, n, 2)
+    acceleration = item[policy.acceleration_key].view(1, n, 2)
+    state = pre({"observation.state": item["observation.state"][None], "task": [item["task"]]})["observation.state"]
+    instruction = backbone.encode_instruction([item["task"]])
+    with torch.no_grad():
+        enriched, _, selection = model.select(tokens[:1], velocity, acceleration, instruction)
+        index, keep = selection.index, selection.keep
+        z = model.encoder(gather_tokens(enriched, index), index, keep)
+        means, _, _ = model.rollout_latents(
+            z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None, generator
+        )
+        decoded = model.decode_tokens(means[:, horizon - 1], z, gather_tokens(tokens[:1], index), index)
+        grids = {
+            "current": tokens[:1],
+            "real_future": tokens[1:],
+            "predicted_unaligned": splice(tokens[:1], decoded, index, keep),
+            "predicted_aligned": splice(tokens[:1], model.alignment(decoded), index, keep),
+        }
+        return {name: vla.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
+
+
+def probe(args: argparse.Namespace) -> dict:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS, AheadPolicy
+    from lerobot_ahead.policies.ahead.processor_ahead import make_ahead_pre_post_processors
+
+    torch.set_num_threads(1)
+    policy = AheadPolicy.from_pretrained(args.policy_path).eval()
+    vla = policy.backbone.policy.model if hasattr(policy.backbone, "policy") else None
+    if vla is None or getattr(vla, "object_head", None) is None:
+        raise SystemExit(f"ahead_readout_probe: the backbone of {args.policy_path} has no object head to read with")
+    meta_probe = LeRobotDataset(args.repo_id, root=args.root)
+    if OBJECT_KEY not in meta_probe.meta.features or OBS_VLA_TOKENS not in meta_probe.meta.features:
+        raise SystemExit(
+            f"ahead_readout_probe: {args.repo_id} needs {OBS_VLA_TOKENS} (lerobot-ahead-cache-tokens) and {OBJECT_KEY} "
+            "(recorded by lerobot-ahead-sim-record)"
+        )
+    fps = meta_probe.meta.fps
+    dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: [0.0, args.horizon / fps]})
+    pre, _ = make_ahead_pre_post_processors(policy.config)
+    generator = torch.Generator().manual_seed(args.seed)
+    frames, read, true = [], {name: [] for name in GRIDS}, []
+    for episode in args.episodes:
+        row = dataset.meta.episodes[episode]
+        first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
+        for index in range(first + 2, stop - args.horizon, args.every):  # 2 past frames for motion, K future
+            item = dataset[index]
+            for name, value in readings(policy, pre, item, args.horizon, generator).items():
+                read[name].append(value)
+            true.append((item[OBJECT_KEY] - item["observation.state"][:3]).numpy())
+            frames.append({"episode": episode, "frame_index": int(item["frame_index"])})
+    if not frames:
+        raise SystemExit("ahead_readout_probe: no frame of these episodes has the horizon inside the episode")
+    truth = np.stack(true)
+    results = {}
+    for name in GRIDS:
+        values = np.stack(read[name])
+        error = np.abs(values - truth)
+        results[name] = {
+            "mae_m": error.mean(0).tolist(),
+            "se_m": (error.std(0, ddof=1) / np.sqrt(len(error))).tolist() if len(error) > 1 else [0.0] * 3,
+            "mean_reading_m": values.mean(0).tolist(),
+        }
+    return {
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "policy": args.policy_path,
+        "dataset": args.repo_id,
+        "episodes": args.episodes,
+        "horizon": args.horizon,
+        "n_frames": len(frames),
+        "true_mean_offset_m": truth.mean(0).tolist(),
+        "grids": results,
+        "frames": frames,
+    }
+
+
+def table(report: dict) -> str:
+    lines = [
+        f"object-minus-TCP reading vs the true offset at t, {report['n_frames']} frames, K = {report['horizon']}",
+        "| grid | MAE x [cm] | MAE y | MAE z | mean reading x, y, z [cm] |",
+        "|---|---:|---:|---:|---|",
+    ]
+    for name, row in report["grids"].items():
+        mae = [f"{100 * m:.1f} ± {100 * s:.1f}" for m, s in zip(row["mae_m"], row["se_m"], strict=True)]
+        mean = ", ".join(f"{100 * v:.1f}" for v in row["mean_reading_m"])
+        lines.append(f"| {name} | {' | '.join(mae)} | {mean} |")
+    truth = ", ".join(f"{100 * v:.1f}" for v in report["true_mean_offset_m"])
+    lines.append(f"| (true at t) | | | | {truth} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy.path", "--policy-path", dest="policy_path", required=True)
+    parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
+    parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
+    parser.add_argument("--episodes", nargs="+", type=int, required=True, help="held-out episode indices")
+    parser.add_argument("--horizon", type=int, default=8, help="K: the alignment stage's horizon (k_train)")
+    parser.add_argument("--every", type=int, default=12, help="frame stride within an episode")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    report = probe(args)
+    print(table(report), flush=True)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,85 @@
+"""benchmarks/ahead_readout_probe.py: the frozen VLA's object reading of four grids, on a tiny token-cached dataset."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.utils.constants import ACTION, OBS_STATE
+from test_ahead import ACCELERATION, TASK, TOKEN_DIM, VELOCITY, ahead_config
+
+from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
+from lerobot_ahead.policies.ahead.modeling_ahead import AheadPolicy
+from lerobot_ahead.policies.ahead.processor_ahead import make_ahead_pre_post_processors
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import ahead_readout_probe as probe
+
+FRAMES, EPISODES = 12, 2
+
+
+@pytest.fixture(scope="module")
+def policy_path(backbone_path, tmp_path_factory) -> str:
+    torch.manual_seed(0)
+    config = ahead_config(backbone_path)
+    path = tmp_path_factory.mktemp("ahead") / "policy"
+    for part in (AheadPolicy(config), *make_ahead_pre_post_processors(config)):
+        part.save_pretrained(path)
+    return str(path)
+
+
+def make_dataset(root: Path, with_object: bool = True) -> Path:
+    vector = {"dtype": "float32", "names": None}
+    features = {
+        OBS_VLA_TOKENS: {**vector, "shape": (196 * TOKEN_DIM,)},
+        VELOCITY: {**vector, "shape": (392,)},
+        ACCELERATION: {**vector, "shape": (392,)},
+        OBS_STATE: {**vector, "shape": (12,)},
+        ACTION: {**vector, "shape": (5,)},
+    }
+    if with_object:
+        features[probe.OBJECT_KEY] = {**vector, "shape": (3,)}
+    dataset = LeRobotDataset.create("local/probe", fps=30, features=features, root=root, use_videos=False)
+    rng = np.random.default_rng(0)
+    for _ in range(EPISODES):
+        for _ in range(FRAMES):
+            frame = {key: rng.standard_normal(f["shape"]).astype(np.float32) for key, f in features.items()}
+            dataset.add_frame({**frame, "task": TASK})
+        dataset.save_episode()
+    dataset.finalize()
+    return root
+
+
+def test_four_readings_against_the_true_offset(policy_path, backbone_path, tmp_path):
+    root = make_dataset(tmp_path / "data")
+    out = tmp_path / "probe.json"
+    argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
+    probe.main([*argv, "--episodes", "0", "1", "--horizon", "3", "--every", "2", "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and set(report["grids"]) == set(probe.GRIDS)
+    grids = report["grids"]
+    # an untrained alignment layer is the identity: the two predicted grids read the same
+    np.testing.assert_allclose(grids["predicted_unaligned"]["mae_m"], grids["predicted_aligned"]["mae_m"], atol=1e-6)
+    # the current grid's reading is the VLA's own on the cached tokens
+    policy = AheadPolicy.from_pretrained(policy_path).eval()
+    pre, _ = make_ahead_pre_post_processors(policy.config)
+    dataset = LeRobotDataset("local/probe", root=root)
+    errors = []
+    for frame in report["frames"]:
+        episode_start = int(dataset.meta.episodes[frame["episode"]]["dataset_from_index"])
+        item = dataset[episode_start + frame["frame_index"]]
+        state = pre({OBS_STATE: item[OBS_STATE][None], "task": [TASK]})[OBS_STATE]
+        tokens = item[OBS_VLA_TOKENS].view(1, 196, TOKEN_DIM)
+        read = policy.backbone.policy.model.locate_object(tokens, state)[0].detach().numpy()
+        errors.append(np.abs(read - (item[probe.OBJECT_KEY] - item[OBS_STATE][:3]).numpy()))
+    np.testing.assert_allclose(grids["current"]["mae_m"], np.mean(errors, 0), rtol=1e-5, atol=1e-6)
+
+
+def test_a_dataset_without_the_object_position_is_named(policy_path, tmp_path):
+    root = make_dataset(tmp_path / "data", with_object=False)
+    argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
+    with pytest.raises(SystemExit, match=r"privileged\.object_position"):
+        probe.main([*argv, "--episodes", "0"])
