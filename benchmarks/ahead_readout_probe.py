@@ -30,14 +30,12 @@ GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned")
 OBJECT_KEY = "privileged.object_position"
 
 
-def readings(policy, pre, item: dict, horizon: int, generator: torch.Generator) -> dict[str, np.ndarray]:
+def readings(policy, pre, item: dict, horizon: int) -> dict[str, np.ndarray]:
     """The object head's offset reading of the four grids of one dataset item (module docstring)."""
     from lerobot_ahead.policies.ahead.decoder import splice
     from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
-    from lerobot_ahead.policies.ahead.saliency import gather_tokens
 
     backbone, model = policy.backbone, policy.model
-    vla = backbone.policy.model
     n, d = backbone.grid.num_patches, backbone.token_dim
     tokens = item[OBS_VLA_TOKENS].view(2, n, d)
     velocity = item[policy.velocity_key].view(1, n, 2)
@@ -45,20 +43,15 @@ def readings(policy, pre, item: dict, horizon: int, generator: torch.Generator) 
     state = pre({"observation.state": item["observation.state"][None], "task": [item["task"]]})["observation.state"]
     instruction = backbone.encode_instruction([item["task"]])
     with torch.no_grad():
-        enriched, _, selection = model.select(tokens[:1], velocity, acceleration, instruction)
-        index, keep = selection.index, selection.keep
-        z = model.encoder(gather_tokens(enriched, index), index, keep)
-        means, _, _ = model.rollout_latents(
-            z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None, generator
-        )
-        decoded = model.decode_tokens(means[:, horizon - 1], z, gather_tokens(tokens[:1], index), index)
+        decoded, selection = model.decoded_rollout(tokens[:1], velocity, acceleration, instruction, horizon)
+        final = decoded[:, horizon - 1]
         grids = {
             "current": tokens[:1],
             "real_future": tokens[1:],
-            "predicted_unaligned": splice(tokens[:1], decoded, index, keep),
-            "predicted_aligned": splice(tokens[:1], model.alignment(decoded), index, keep),
+            "predicted_unaligned": splice(tokens[:1], final, selection.index, selection.keep),
+            "predicted_aligned": splice(tokens[:1], model.alignment(final), selection.index, selection.keep),
         }
-        return {name: vla.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
+        return {name: backbone.policy.model.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
 
 
 def probe(args: argparse.Namespace) -> dict:
@@ -81,14 +74,14 @@ def probe(args: argparse.Namespace) -> dict:
     fps = meta_probe.meta.fps
     dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: [0.0, args.horizon / fps]})
     pre, _ = make_ahead_pre_post_processors(policy.config)
-    generator = torch.Generator().manual_seed(args.seed)
+    torch.manual_seed(args.seed)  # the rollout's noise and velocity samples
     frames, read, true = [], {name: [] for name in GRIDS}, []
     for episode in args.episodes:
         row = dataset.meta.episodes[episode]
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
         for index in range(first + 2, stop - args.horizon, args.every):  # 2 past frames for motion, K future
             item = dataset[index]
-            for name, value in readings(policy, pre, item, args.horizon, generator).items():
+            for name, value in readings(policy, pre, item, args.horizon).items():
                 read[name].append(value)
             true.append((item[OBJECT_KEY] - item["observation.state"][:3]).numpy())
             frames.append({"episode": episode, "frame_index": int(item["frame_index"])})

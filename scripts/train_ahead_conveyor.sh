@@ -1,17 +1,14 @@
 #!/usr/bin/env bash
 # The AHEAD checkpoint for dyn_conveyor, end to end (docs/ahead.md):
-#   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [DIFFERENCE_STEPS=0] [ALIGN_STEPS=150]
-# 1. world model (configs/ahead/world_model_conveyor.yaml), 2. continued with difference decoding
-# (configs/ahead/world_model_conveyor_difference.yaml; 0, the default, skips it: measured worse, docs/ahead.md),
-# 3. alignment, 4. tau_u.
-# A finished world-model stage (1 or 2) is reused: delete its outputs/train folder to retrain it; the
-# alignment stage always reruns. Needs data/dyn_conveyor_ahead_tokens (bash scripts/make_ahead_conveyor_data.sh
-# record && ... encode) and the frozen VLA at checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
+#   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [ALIGN_STEPS=150]
+# 1. world model (configs/ahead/world_model_conveyor.yaml), 2. alignment, 3. tau_u. A finished world-model
+# stage (outputs/train/ahead_conveyor_wm) is reused: delete that folder to retrain it; the alignment stage
+# always reruns. Needs data/dyn_conveyor_ahead_tokens (bash scripts/make_ahead_conveyor_data.sh record && ...
+# encode) and the frozen VLA at checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm_steps=${1:-800}
-difference_steps=${2:-0}
-align_steps=${3:-150}
+align_steps=${2:-150}
 wm=outputs/train/ahead_conveyor_wm/checkpoints/last/pretrained_model
 if [ -f "$wm/model.safetensors" ]; then
   echo "world-model stage already trained: $wm"
@@ -19,18 +16,6 @@ else
   rm -rf outputs/train/ahead_conveyor_wm
   .venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml --steps="$wm_steps" \
     --policy.scheduler_decay_steps="$wm_steps" --save_freq="$wm_steps"
-fi
-if [ "$difference_steps" -gt 0 ]; then
-  difference=outputs/train/ahead_conveyor_wm_difference/checkpoints/last/pretrained_model
-  if [ -f "$difference/model.safetensors" ]; then
-    echo "difference-decoding stage already trained: $difference"
-  else
-    rm -rf outputs/train/ahead_conveyor_wm_difference
-    .venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor_difference.yaml --policy.path="$wm" \
-      --policy.decoder_difference=true --policy.scheduler_warmup_steps=20 \
-      --policy.scheduler_decay_steps="$difference_steps" --steps="$difference_steps" --save_freq="$difference_steps"
-  fi
-  wm=$difference
 fi
 rm -rf outputs/train/ahead_conveyor_align
 .venv/bin/lerobot-train --config_path=configs/ahead/alignment_conveyor.yaml --steps="$align_steps" \

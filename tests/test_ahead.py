@@ -23,6 +23,18 @@ TASK = "pick up the red cup from the conveyor belt"
 TOKEN_DIM = 32
 
 
+def token_dataset_features() -> dict[str, dict]:
+    """LeRobotDataset features of a tiny token-cached AHEAD training set (tokens, motion, state, action)."""
+    vector = {"dtype": "float32", "names": None}
+    return {
+        OBS_VLA_TOKENS: {**vector, "shape": (196 * TOKEN_DIM,)},
+        VELOCITY: {**vector, "shape": (392,)},
+        ACCELERATION: {**vector, "shape": (392,)},
+        OBS_STATE: {**vector, "shape": (12,)},
+        ACTION: {**vector, "shape": (5,)},
+    }
+
+
 # ----- components -----
 def test_flow_matching_time_convention_noise_at_zero_data_at_one():
     """tau=0 is noise, tau=1 data; Euler integration of the exact field lands on the data point."""

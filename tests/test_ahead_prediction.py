@@ -15,7 +15,7 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.constants import ACTION, OBS_STATE
-from test_ahead import ACCELERATION, TASK, TOKEN_DIM, VELOCITY, ahead_config
+from test_ahead import ACCELERATION, TASK, TOKEN_DIM, VELOCITY, ahead_config, token_dataset_features
 
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
 from lerobot_ahead.policies.ahead.modeling_ahead import AheadPolicy
@@ -59,14 +59,7 @@ def episode_arrays(episode: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @pytest.fixture(scope="module")
 def dataset_root(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("data") / "tokens"
-    vector = {"dtype": "float32", "names": None}
-    features = {
-        OBS_VLA_TOKENS: {**vector, "shape": (196 * TOKEN_DIM,)},
-        VELOCITY: {**vector, "shape": (392,)},
-        ACCELERATION: {**vector, "shape": (392,)},
-        OBS_STATE: {**vector, "shape": (12,)},
-        ACTION: {**vector, "shape": (5,)},
-    }
+    features = token_dataset_features()
     dataset = LeRobotDataset.create("local/tiny_tokens", fps=FPS, features=features, root=root, use_videos=False)
     for episode in range(EPISODES):
         tokens, velocity, acceleration = episode_arrays(episode)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.utils.constants import ACTION, OBS_STATE
-from test_ahead import ACCELERATION, TASK, TOKEN_DIM, VELOCITY, ahead_config
+from lerobot.utils.constants import OBS_STATE
+from test_ahead import TASK, TOKEN_DIM, ahead_config, token_dataset_features
 
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
 from lerobot_ahead.policies.ahead.modeling_ahead import AheadPolicy
@@ -32,16 +32,9 @@ def policy_path(backbone_path, tmp_path_factory) -> str:
 
 
 def make_dataset(root: Path, with_object: bool = True) -> Path:
-    vector = {"dtype": "float32", "names": None}
-    features = {
-        OBS_VLA_TOKENS: {**vector, "shape": (196 * TOKEN_DIM,)},
-        VELOCITY: {**vector, "shape": (392,)},
-        ACCELERATION: {**vector, "shape": (392,)},
-        OBS_STATE: {**vector, "shape": (12,)},
-        ACTION: {**vector, "shape": (5,)},
-    }
+    features = token_dataset_features()
     if with_object:
-        features[probe.OBJECT_KEY] = {**vector, "shape": (3,)}
+        features[probe.OBJECT_KEY] = {"dtype": "float32", "shape": (3,), "names": None}
     dataset = LeRobotDataset.create("local/probe", fps=30, features=features, root=root, use_videos=False)
     rng = np.random.default_rng(0)
     for _ in range(EPISODES):

@@ -87,15 +87,23 @@ def pipelines_with_relative_actions(
     relative: RelativeActionsProcessorStep | None,
     absolute: bool,
     gripper: GripperLevelsProcessorStep | None = None,
+    after_normalize: ProcessorStep | None = None,
+    after_unnormalize: ProcessorStep | None = None,
 ) -> tuple[
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
     """LeRobot's default steps plus ``relative`` (None: neither relative nor absolute step) and an absolute
-    step reading its cached state, enabled when ``absolute``; ``gripper`` snaps the absolute gripper command."""
+    step reading its cached state, enabled when ``absolute``; ``gripper`` snaps the absolute gripper command.
+    ``after_normalize`` / ``after_unnormalize``: a step right after LeRobot's (un)normalizer (AHEAD's
+    normalization with the frozen VLA's statistics, processor_ahead.py)."""
     extra_in = [relative] if relative is not None else []
     extra_out = [AbsoluteActionsProcessorStep(enabled=absolute, relative_step=relative)] if relative is not None else []
+    normalized = [after_normalize] if after_normalize is not None else []
+    unnormalized = [after_unnormalize] if after_unnormalize is not None else []
+    snap = [gripper] if gripper is not None else []
+    front = [steps.rename_observations, steps.add_batch_dim, *extra_in, steps.to_device, steps.normalize]
     return make_policy_processor_pipelines(
-        input_steps=[steps.rename_observations, steps.add_batch_dim, *extra_in, steps.to_device, steps.normalize],
-        output_steps=[steps.unnormalize, *extra_out, *([gripper] if gripper is not None else []), steps.to_cpu],
+        input_steps=[*front, *normalized],
+        output_steps=[steps.unnormalize, *unnormalized, *extra_out, *snap, steps.to_cpu],
     )

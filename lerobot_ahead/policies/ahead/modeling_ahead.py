@@ -102,6 +102,7 @@ class AheadPolicy(PreTrainedPolicy):
             config.motion_estimator, config.motion_estimator_params, config.fps, backbone.grid.patch_size
         )
         self.last_diagnostics: StepDiagnostics | None = None
+        self._aim_scale: tuple[Tensor, int] | None = None  # alignment_target=future_aim, read on first use
         self.reset()
 
     # ----- bookkeeping -----
@@ -254,7 +255,7 @@ class AheadPolicy(PreTrainedPolicy):
 
     def _future_aim_scale(self) -> tuple[Tensor, int]:
         """``mask * std_state / std_action`` over the VLA's relative action dims (read once from its preprocessor)."""
-        if getattr(self, "_aim_scale", None) is None:
+        if self._aim_scale is None:
             from lerobot_ahead.policies.ahead.processor_ahead import (
                 backbone_preprocessor,
                 backbone_relative_actions,

@@ -26,7 +26,6 @@ from typing import Any
 import torch
 from lerobot.configs.types import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.processor import (
-    AbsoluteActionsProcessorStep,
     NormalizerProcessorStep,
     PolicyAction,
     PolicyProcessorPipeline,
@@ -34,12 +33,12 @@ from lerobot.processor import (
     RelativeActionsProcessorStep,
     UnnormalizerProcessorStep,
     make_default_policy_processor_steps,
-    make_policy_processor_pipelines,
 )
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_ahead.backbones.interface import BackboneError
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.processor_pipelines import pipelines_with_relative_actions
 
 VLA_NORM_MAP = {FeatureType.STATE: NormalizationMode.MEAN_STD, FeatureType.ACTION: NormalizationMode.MEAN_STD}
 
@@ -103,23 +102,13 @@ def make_ahead_pre_post_processors(
         features={ACTION: action}, norm_map=VLA_NORM_MAP, stats={ACTION: stats[ACTION]}
     )
     backbone_relative = backbone_relative_actions(backbone)
-    relative: list[RelativeActionsProcessorStep] = []
-    absolute: list[AbsoluteActionsProcessorStep] = []
+    relative = None
     if backbone_relative is not None:
         # Disabled: it only remembers the state it saw (AHEAD's training batches hold no action chunk for the VLA;
         # its losses are in token space), and the absolute step adds that state to the decoded relative action.
-        relative = [RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))]
-        absolute = [AbsoluteActionsProcessorStep(enabled=True, relative_step=relative[0])]
-    return make_policy_processor_pipelines(
-        input_steps=[
-            steps.rename_observations,
-            steps.add_batch_dim,
-            *relative,
-            steps.to_device,
-            steps.normalize,
-            vla_in,
-        ],
-        output_steps=[steps.unnormalize, vla_out, *absolute, steps.to_cpu],
+        relative = RelativeActionsProcessorStep(**(backbone_relative.get_config() | {"enabled": False}))
+    return pipelines_with_relative_actions(
+        steps, relative, absolute=True, after_normalize=vla_in, after_unnormalize=vla_out
     )
 
 
