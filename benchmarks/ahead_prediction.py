@@ -13,7 +13,9 @@ Input: an AHEAD checkpoint and a token-cached (``lerobot-ahead-cache-tokens``) a
 (``lerobot-ahead-enrich-motion``) LeRobotDataset. ``--episodes`` are the held-out episodes: the caller
 guarantees that the checkpoint was not trained on them (nothing here can check that). Per episode,
 ``--frames-per-episode`` evenly spaced frames ``t`` with ``2 <= t`` (acceleration valid) and
-``t + k_max`` inside the episode. For each sample, from ``v_t``, ``V_t``, ``A_t`` and the frame's task:
+``t + k_max * s`` inside the episode, where ``s`` is the checkpoint's ``rollout_stride`` (frames per
+rollout step, 1 in the paper: step ``k`` is compared with frame ``t + k * s``). For each sample, from
+``v_t``, ``V_t``, ``A_t`` and the frame's task:
 
 * **AHEAD**: one world-model rollout to ``k_max`` without halting (``rollout_latents`` with
   ``tau_u=None``, the checkpoint's ``n_samples``); each step's sample-mean latent is decoded, aligned
@@ -296,6 +298,7 @@ def evaluate(
     backbone, model = policy.backbone, policy.model
     n, d = backbone.grid.num_patches, backbone.token_dim
     grid, patch = (backbone.grid.rows, backbone.grid.cols), backbone.grid.patch_size
+    stride = policy.config.rollout_stride  # frames per rollout step (1 in the paper)
     dt = 1.0 / dataset.meta.fps
     device = next(model.parameters()).device
     generator = torch.Generator(device=device).manual_seed(seed)
@@ -315,10 +318,11 @@ def evaluate(
     samples: list[dict] = []
     for episode in episodes:
         rows = rows_of[episode]
-        ts = sample_frames(len(rows), k_max, frames_per_episode)
+        ts = sample_frames(len(rows), k_max * stride, frames_per_episode)
         if not ts:
             raise BenchmarkInputError(
-                f"episode {episode} has {len(rows)} frames: too short for t >= 2 and t + k_max (= {k_max}) inside it"
+                f"episode {episode} has {len(rows)} frames: too short for t >= 2 and t + k_max * rollout_stride "
+                f"(= {k_max * stride}) inside it"
             )
         for start in range(0, len(ts), batch_size):
             batch_t = np.asarray(ts[start : start + batch_size])
@@ -334,11 +338,11 @@ def evaluate(
             )
             per_sample = {metric: {m: [] for m in METHODS} for metric in METRICS}
             for k in range(1, k_max + 1):
-                future = frames(fetch(rows[batch_t + k], (OBS_VLA_TOKENS,))[OBS_VLA_TOKENS], (n, d))
+                future = frames(fetch(rows[batch_t + k * stride], (OBS_VLA_TOKENS,))[OBS_VLA_TOKENS], (n, d))
                 guesses = {
                     "ahead": predicted[:, k - 1],
                     "persistence": tokens,
-                    "flow_shift": flow_shift(tokens, velocity, acceleration, k, dt, grid, patch),
+                    "flow_shift": flow_shift(tokens, velocity, acceleration, k * stride, dt, grid, patch),
                 }
                 masks = {
                     "selected": selected,
@@ -410,7 +414,9 @@ def run_benchmark(
             "euler_steps": cfg.euler_steps,
             "halting": "none (rollout to k_max, tau_u ignored)",
             "change_threshold": CHANGE_THRESHOLD,
-            "frame_rule": "evenly spaced t with 2 <= t and t + k_max inside the episode",
+            "frame_rule": "evenly spaced t with 2 <= t and t + k_max * rollout_stride inside the episode",
+            "rollout_stride": policy.config.rollout_stride,
+            "frames_per_k": policy.config.rollout_stride,
             "flow_shift": "forward splat to the rounded destination patch of V k dt + A (k dt)^2 / 2; "
             "larger displacement wins collisions; patches nothing lands on keep v_t",
             "dt_s": 1.0 / dataset.meta.fps,
@@ -476,6 +482,8 @@ def render_table(result: dict) -> str:
         f"AHEAD prediction error (MSE per token value) on {result['n_samples']} samples of episodes "
         f"{result['episodes']}, {result['dataset']['repo_id']}"
     ]
+    stride = result["settings"].get("rollout_stride", 1)
+    lines[0] += "" if stride == 1 else f"; k in rollout steps of {stride} frames"
     for metric in METRICS:
         lines += ["", f"{METRIC_LABELS[metric]}", "| k | AHEAD | persistence | flow-shift | AHEAD < persistence | n |"]
         lines.append("|---|---|---|---|---|---|")

@@ -71,15 +71,15 @@ def probe(args: argparse.Namespace) -> dict:
             f"ahead_readout_probe: {args.repo_id} needs {OBS_VLA_TOKENS} (lerobot-ahead-cache-tokens) and {OBJECT_KEY} "
             "(recorded by lerobot-ahead-sim-record)"
         )
-    fps = meta_probe.meta.fps
-    dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: [0.0, args.horizon / fps]})
+    fps, frames_ahead = meta_probe.meta.fps, args.horizon * policy.config.rollout_stride
+    dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: [0.0, frames_ahead / fps]})
     pre, _ = make_ahead_pre_post_processors(policy.config)
     torch.manual_seed(args.seed)  # the rollout's noise and velocity samples
     frames, read, true = [], {name: [] for name in GRIDS}, []
     for episode in args.episodes:
         row = dataset.meta.episodes[episode]
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
-        for index in range(first + 2, stop - args.horizon, args.every):  # 2 past frames for motion, K future
+        for index in range(first + 2, stop - frames_ahead, args.every):  # 2 past frames for motion, K steps future
             item = dataset[index]
             for name, value in readings(policy, pre, item, args.horizon).items():
                 read[name].append(value)
@@ -103,6 +103,7 @@ def probe(args: argparse.Namespace) -> dict:
         "dataset": args.repo_id,
         "episodes": args.episodes,
         "horizon": args.horizon,
+        "frames_ahead": frames_ahead,
         "n_frames": len(frames),
         "true_mean_offset_m": truth.mean(0).tolist(),
         "grids": results,
@@ -131,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
     parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
     parser.add_argument("--episodes", nargs="+", type=int, required=True, help="held-out episode indices")
-    parser.add_argument("--horizon", type=int, default=8, help="K: the alignment stage's horizon (k_train)")
+    parser.add_argument(
+        "--horizon", type=int, default=8, help="K rollout steps (k_train); K * the checkpoint's rollout_stride frames"
+    )
     parser.add_argument("--every", type=int, default=12, help="frame stride within an episode")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None)

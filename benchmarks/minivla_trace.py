@@ -1,7 +1,7 @@
 """One closed-loop episode of a `minivla` checkpoint (or AHEAD around one), traced: what it sees, reads, does.
 
     .venv/bin/python benchmarks/minivla_trace.py --policy.path CKPT --env dyn_conveyor --seed 50000 \\
-        [--speed 0] [--every 10] [--steps 300] [--out trace.json]
+        [--speed 0] [--every 10] [--steps 300] [--oracle-object-lead-s 0] [--out trace.json]
 
 Paper: Section 3 (the frozen VLA's perception -> action path). Every ``--every`` control steps it prints the
 TCP, the true cup-to-TCP offset (privileged, for this diagnosis only), the object head's reading of it from
@@ -73,6 +73,7 @@ def trace(args: argparse.Namespace) -> list[dict]:
     if ahead:
         model.encode_patches = encoding
     env = make_dynamic_scene_env(args.env, speed_cm_s=args.speed)
+    env.unwrapped.oracle_object_lead_s = args.oracle_object_lead_s  # privileged ceiling render (0: off)
     observation, _ = env.reset(seed=args.seed)
     policy.reset()
     rows = []
@@ -139,6 +140,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=50000)
     parser.add_argument("--speed", type=float, default=0.0)
     parser.add_argument("--every", type=int, default=10)
+    parser.add_argument(
+        "--oracle-object-lead-s",
+        type=float,
+        default=0.0,
+        help="the policy sees the target rendered this far ahead (privileged; benchmarks/policy_success.py)",
+    )
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)

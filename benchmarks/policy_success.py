@@ -4,7 +4,7 @@
         --env dyn_conveyor --regime constant --speeds 0 10 20 30 40 --latency-ms 90 \\
         [--episodes 100] [--seed-base 100000] [--n-action-steps N] [--episode-length STEPS] \\
         [--train-seed K] [--device cpu] [--workers 2] [--out docs/benchmarks/policy_success.json] \\
-        [--fresh] [--videos 2 --video-dir outputs/policy_success_videos]
+        [--fresh] [--videos 2 --video-dir outputs/policy_success_videos] [--oracle-object-lead-s 0 0.5]
     .venv/bin/python benchmarks/policy_success.py --markdown docs/benchmarks/policy_success.json
 
 Paper: Section 5 "Protocol and configuration" and Appendix B "Statistical Protocol" / "Success Criteria".
@@ -27,6 +27,11 @@ Protocol choices (the paper leaves them open):
 * The ± of one record is the binomial standard error sqrt(p(1-p)/n). The paper reports mean ± SE
   across 5 training seeds (100 rollouts each): run each checkpoint with its ``--train-seed`` under one
   label, and ``--markdown`` reports mean ± SE across the seed means for cells with several seeds.
+
+``--oracle-object-lead-s L``: the privileged ceiling of predict-then-act (paper Sec. 4) for a policy: every
+frame it sees shows the target object where the scene's motion law puts it ``L`` seconds ahead (its
+rendered geoms moved, its physics untouched, the robot as it is; only while the object still follows that
+law), a perfect prediction of the object. Off (0) by default; a cell with a lead is its own cell.
 
 Resumable: cells already in the JSON are skipped (``--fresh`` reruns the requested cells; other cells
 in the file are kept). The JSON is rewritten atomically (temp file + ``os.replace``) after every finished
@@ -77,6 +82,7 @@ def cell_key(cell: dict) -> str:
         f"{cell['label']}|train_seed={seed}|{cell['env']}|{cell['regime']}|{cell['speed_cm_s']:g}cm/s|"
         f"{cell['latency_ms']:g}ms|nas={nas}|len={cell['episode_length']}"
         + ("" if not cell.get("gripper_levels") else "|grip=" + ",".join(f"{v:g}" for v in cell["gripper_levels"]))
+        + ("" if not cell.get("oracle_object_lead_s") else f"|oracle_lead={cell['oracle_object_lead_s']:g}s")
     )
 
 
@@ -142,6 +148,8 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
         raise BenchmarkInputError("--episodes and --workers must be >= 1, --videos >= 0")
     if args.seed_base < 0:
         raise BenchmarkInputError("--seed-base must be >= 0")
+    if any(not (lead >= 0.0 and math.isfinite(lead)) for lead in args.oracle_object_lead_s):
+        raise BenchmarkInputError("--oracle-object-lead-s: give finite leads >= 0 [s] (0: the real frame)")
     if not args.speeds:
         raise BenchmarkInputError("--speeds: give at least one speed [cm/s]")
     for env in args.env:  # unknown env names first: they make every other message moot
@@ -150,7 +158,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
     cells = []
     for env in args.env:
         for regime in args.regime:
-            for latency in args.latency_ms or [None]:
+            for latency, lead in itertools.product(args.latency_ms or [None], args.oracle_object_lead_s):
                 for speed in args.speeds:
                     env_cfg = make_env_config(env, speed, regime, latency, args.episode_length)
                     cell = {
@@ -166,6 +174,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "n_action_steps": getattr(policy_cfg, "n_action_steps", None),
                         "n_action_steps_override": args.n_action_steps,
                         "gripper_levels": args.gripper_levels,
+                        "oracle_object_lead_s": lead,
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -266,7 +275,10 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
     )
     policy_cfg, policy, pre, post, env_pre, env_post = _load_policy(cell, env_cfg)
     envs = make_env(env_cfg, n_envs=1)
-    env = _episode_length_wrapper(envs[env_cfg.type][0])
+    vec_env = envs[env_cfg.type][0]
+    for scene_env in vec_env.envs:  # the privileged oracle render (0: off, the real frame)
+        scene_env.unwrapped.oracle_object_lead_s = float(cell.get("oracle_object_lead_s") or 0.0)
+    env = _episode_length_wrapper(vec_env)
     amp = torch.autocast(device_type=policy.config.device) if policy_cfg.use_amp else contextlib.nullcontext()
     t0, episodes = time.time(), []
     try:
@@ -415,7 +427,9 @@ def render_markdown(rows: list[dict]) -> str:
     """One row per cell; cells measured with several training seeds are merged (mean ± SE of seed means)."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
-        groups[(r["label"], r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
+        lead = r.get("oracle_object_lead_s")
+        label = r["label"] + (f" (oracle lead {lead:g} s)" if lead else "")
+        groups[(label, r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
     lines = [
         "| method | env | regime | speed [cm/s] | latency [ms] | n_action_steps | episodes | success [%] | ± over |",
         "|---|---|---|---:|---:|---:|---:|---:|---|",
@@ -461,6 +475,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         type=float,
         default=None,
         help="snap the gripper command to the nearest of these (e.g. 0 0.2 1; policy's gripper_levels)",
+    )
+    parser.add_argument(
+        "--oracle-object-lead-s",
+        nargs="+",
+        type=float,
+        default=[0.0],
+        help="privileged ceiling of predict-then-act: the policy sees the target object rendered where it will "
+        "be this many seconds ahead, the robot as it is (0, the default: the real frame)",
     )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")

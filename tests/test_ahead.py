@@ -292,6 +292,15 @@ def test_config_errors_name_the_field():
         AheadConfig(n_samples=1)
     assert AheadConfig(execution_mode="open_loop").n_action_steps == 8
     assert AheadConfig().observation_delta_indices == list(range(9))
+    with pytest.raises(ValueError, match="rollout_stride"):
+        AheadConfig(rollout_stride=0)
+
+
+def test_rollout_stride_spaces_the_training_frames_and_the_kinematic_step():
+    """--policy.rollout_stride=s: training frames t, t+s, ..., t+K_train*s and dt = s / fps per rollout step."""
+    strided = AheadConfig(rollout_stride=3, k_train=4)
+    assert strided.observation_delta_indices == [0, 3, 6, 9, 12]
+    assert strided.dt == pytest.approx(3 / 30) and AheadConfig().dt == pytest.approx(1 / 30)
 
 
 def test_a_relative_action_backbone_gets_absolute_targets(tmp_path):

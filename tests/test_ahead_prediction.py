@@ -186,6 +186,31 @@ def test_benchmark_writes_json_table_and_plot(policy_path, dataset_root, tmp_pat
                 assert errors["full"]["flow_shift"][k - 1] < errors["full"]["persistence"][k - 1]
 
 
+def test_a_strided_checkpoint_is_scored_against_frame_t_plus_k_times_stride(backbone_path, dataset_root, tmp_path):
+    """rollout_stride=2: step k is compared with frame t + 2k and the flow shift moves 2k frames' worth."""
+    torch.manual_seed(0)
+    config = ahead_config(backbone_path, tau_flow=100.0)
+    config.rollout_stride = 2
+    path = tmp_path / "strided"
+    for part in (AheadPolicy(config), *make_ahead_pre_post_processors(config)):
+        part.save_pretrained(path)
+    out = tmp_path / "strided.json"
+    argv = [f"--policy.path={path}", "--dataset.repo_id=local/tiny_tokens", f"--dataset.root={dataset_root}"]
+    argv += ["--episodes", "0", "--k-max=3", "--frames-per-episode=3", "--per-sample", f"--out={out}"]
+    assert ap.main(argv) == 0
+    result = json.loads(out.read_text())
+    assert result["settings"]["rollout_stride"] == 2
+    assert [s["frame_index"] for s in result["samples"]] == [2, 6, 9]  # t + 3 * 2 <= 15
+    for sample in result["samples"]:
+        tokens, _, _ = episode_arrays(0)
+        t = sample["frame_index"]
+        for k in (1, 2, 3):
+            persistence_full = float(((tokens[t].astype(np.float64) - tokens[t + 2 * k]) ** 2).mean())
+            assert sample["errors"]["full"]["persistence"][k - 1] == pytest.approx(persistence_full, rel=1e-12)
+            if t + 2 * k < ROWS:  # the flow shift lands the object where it is 2k frames later
+                assert sample["errors"]["full"]["flow_shift"][k - 1] < persistence_full
+
+
 def test_bad_input_is_a_clear_error(policy_path, dataset_root, tmp_path, capsys):
     argv = [f"--policy.path={policy_path}", "--dataset.repo_id=local/tiny_tokens", f"--dataset.root={dataset_root}"]
     assert ap.main([*argv, "--episodes", "5", f"--out={tmp_path / 'x.json'}"]) == 2

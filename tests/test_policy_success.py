@@ -98,4 +98,6 @@ def test_gripper_levels_snap_a_loaded_checkpoint_and_are_in_the_cell_key(backbon
     base = {"label": "m", "env": "dyn_conveyor", "regime": "constant", "speed_cm_s": 0.0, "latency_ms": 158.0}
     base |= {"n_action_steps": 1, "episode_length": 300}
     assert ps.cell_key(base) == "m|train_seed=-|dyn_conveyor|constant|0cm/s|158ms|nas=1|len=300"
+    assert ps.cell_key({**base, "oracle_object_lead_s": 0.0}) == ps.cell_key(base)
+    assert ps.cell_key({**base, "oracle_object_lead_s": 0.25}).endswith("|len=300|oracle_lead=0.25s")
     assert ps.cell_key({**base, "gripper_levels": [0.0, 0.2, 1.0]}).endswith("|len=300|grip=0,0.2,1")

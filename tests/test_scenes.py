@@ -171,3 +171,36 @@ def test_initial_pose_jitter_moves_the_start_hand_but_not_the_scene():
     np.testing.assert_array_equal(starts[1].tcp_position, starts[2].tcp_position)
     with pytest.raises(ValueError, match="initial_pose_jitter_rad"):
         DynConveyorEnvConfig(initial_pose_jitter_rad=1.0)
+
+
+def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
+    """The privileged ceiling render (benchmarks/policy_success.py --oracle-object-lead-s): the cup's pixels
+    move along its path, the physics and the rest of the frame do not; a static cup renders as it is."""
+    rollouts = []
+    for lead in (0.0, 0.5):
+        env = make(DynConveyorEnvConfig, speed_cm_s=20.0)
+        env.unwrapped.oracle_object_lead_s = lead
+        obs, _ = env.reset(seed=7)
+        action = hold_action(env)
+        for _ in range(3):
+            obs, *_ = env.step(action)
+        rollouts.append((obs["pixels"]["front"].astype(int), obs["agent_pos"], env.unwrapped.privileged_state()))
+        env.close()
+    (real, state_real, truth), (ahead, state_ahead, truth_ahead) = rollouts
+    np.testing.assert_array_equal(state_real, state_ahead)
+    np.testing.assert_array_equal(truth.object_position, truth_ahead.object_position)
+    changed = np.abs(real - ahead).sum(axis=2) > 30
+    assert 20 < changed.sum() < 0.05 * changed.size  # the cup (and its shadow), not the scene
+
+    # Red cup pixels: their centroid moves the way the belt carries the cup.
+    def red_centroid(img):
+        mask = (img[..., 0] > 120) & (img[..., 1] < 60) & (img[..., 2] < 60)
+        return np.argwhere(mask).mean(axis=0)
+
+    assert np.linalg.norm(red_centroid(ahead) - red_centroid(real)) > 5  # px
+    static = make(DynConveyorEnvConfig, speed_cm_s=0.0)
+    static.reset(seed=7)
+    plain = static.unwrapped._render_frame()
+    static.unwrapped.oracle_object_lead_s = 0.5
+    np.testing.assert_array_equal(static.unwrapped._render_frame(), plain)
+    static.close()

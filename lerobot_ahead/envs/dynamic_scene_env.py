@@ -123,6 +123,9 @@ class DynamicSceneEnv(gym.Env):
         self._dense_flow: np.ndarray | None = None
         self.success_tracker: Any = None
         self.episode_params: Any = None
+        # Privileged diagnostic, off (0) for every evaluated config: render the target object where its
+        # motion law puts it this many seconds ahead (benchmarks/policy_success.py --oracle-object-lead-s).
+        self.oracle_object_lead_s = 0.0
 
     # ----------------------------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -230,7 +233,35 @@ class DynamicSceneEnv(gym.Env):
         if self._want_flow:
             self._update_ground_truth_flow()
         self._renderer.update_scene(self.data, camera=CAMERA_NAME)
+        if self.oracle_object_lead_s > 0.0:
+            self._shift_target_in_scene(self.oracle_object_lead_s)
         return self._renderer.render().copy()
+
+    def _shift_target_in_scene(self, lead_s: float) -> None:
+        """Move the target object's rendered geoms (not its physics) to where the motion law puts it
+        ``lead_s`` ahead, while it still follows that law (within 1 cm: not yet grasped or pushed away).
+
+        The ceiling of predict-then-act (paper Sec. 4) for a given VLA: a perfect prediction of the
+        object, the robot as it is now. Privileged; never part of an evaluated observation.
+        """
+        now = float(self.data.time)
+        body = self.scene.target_body()
+        if np.linalg.norm(self.data.xpos[body] - self.scene.predict_object_position(now)) > 0.01:
+            return
+        offset = self.scene.predict_object_position(now + lead_s) - self.scene.predict_object_position(now)
+        scene = self._renderer.scene
+        for i in range(scene.ngeom):
+            geom = scene.geoms[i]
+            is_geom = geom.objtype == mujoco.mjtObj.mjOBJ_GEOM
+            if is_geom and self._in_subtree(int(self.model.geom_bodyid[geom.objid]), body):
+                geom.pos[:] = geom.pos + offset
+
+    def _in_subtree(self, body: int, root: int) -> bool:
+        while body > 0:
+            if body == root:
+                return True
+            body = int(self.model.body_parentid[body])
+        return False
 
     def _update_ground_truth_flow(self) -> None:
         from lerobot_ahead.sim import ground_truth_flow as gtf

@@ -63,7 +63,12 @@ class AheadConfig(PreTrainedConfig):
         as checkpoints trained before it was added): ``g_dec(z_{t+k})``.
     execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
         (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
-    fps: control rate (dt = 1/fps in the kinematic update V_k = V_0 + A k dt).
+    fps: control rate of the data and the env.
+    rollout_stride: control steps per world-model rollout step (our addition; the paper's is 1). The
+        kinematic update's ``dt`` is ``rollout_stride / fps`` and training asks for frames t, t+s, ...,
+        t+K_train*s, so K_max steps reach ``K_max * s`` frames ahead. For a VLA that needs more lead than
+        K_max = 10 frames (0.33 s at 30 Hz) give: the embedded one needs about 0.75 s at 20 cm/s, measured
+        with a perfect prediction (``benchmarks/policy_success.py --oracle-object-lead-s``, docs/ahead.md).
     sampling_weights_path: Stage 3's per-sequence sampling weights (Appendix A "Training Protocol",
         Phase 2: feature-distance factor 1-5 x source factor 1/3), the table written once by
         ``lerobot-ahead-curriculum-weights``; None (default): every frame counts the same. A relative
@@ -91,6 +96,7 @@ class AheadConfig(PreTrainedConfig):
     n_action_steps: int = 1
     execution_mode: str = "retarget"
     fps: float = 30.0
+    rollout_stride: int = 1
     # IDENTITY throughout: the frozen VLA's own state/action statistics are applied by processor_ahead's
     # ahead_vla_(un)normalizer steps, whatever lerobot-train writes into LeRobot's standard steps; tokens
     # and motion are read raw (the world model works in the VLA's feature space, Section 4.2).
@@ -189,7 +195,7 @@ class AheadConfig(PreTrainedConfig):
             self.n_action_steps = 1
         elif self.execution_mode == "open_loop":
             self.n_action_steps = self.chunk_size
-        for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens"):
+        for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens", "rollout_stride"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--policy.{name}={getattr(self, name)} must be >= 1")
         if self.n_samples < 2:
@@ -212,7 +218,8 @@ class AheadConfig(PreTrainedConfig):
 
     @property
     def dt(self) -> float:
-        return 1.0 / self.fps
+        """Seconds per rollout step (the ``dt`` of Eq. kinematic-update): ``rollout_stride / fps``."""
+        return self.rollout_stride / self.fps
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(
@@ -232,10 +239,10 @@ class AheadConfig(PreTrainedConfig):
 
     @property
     def observation_delta_indices(self) -> list[int]:
-        """Frames t..t+K_train. Motion at t (from frames t-2..t) is a precomputed dataset feature
-        (``lerobot-ahead-enrich-motion``), so the past frames themselves are not requested; the future
-        tokens t+1..t+K_train are the targets (Eq. pretrain-loss)."""
-        return list(range(self.k_train + 1))
+        """Frames t, t+s, ..., t+K_train*s (s = ``rollout_stride``, 1 in the paper). Motion at t (from frames
+        t-2..t) is a precomputed dataset feature (``lerobot-ahead-enrich-motion``), so the past frames
+        themselves are not requested; the future tokens are the targets (Eq. pretrain-loss)."""
+        return [k * self.rollout_stride for k in range(self.k_train + 1)]
 
     @property
     def action_delta_indices(self) -> None:
