@@ -232,6 +232,12 @@ def test_realized_horizon_follows_the_halting_rule(backbone_path):
     diag = policy.last_diagnostics
     assert torch.equal(diag.horizon, halting_horizon(diag.uncertainty, 1e-12, 10))
     assert diag.horizon.tolist() == [1, 1]  # any spread at all exceeds a tiny tau_u
+    fixed = AheadPolicy(ahead_config(backbone_path, tau_u=1e-12, fixed_horizon=4))  # the paper's ablation
+    fixed.reset()
+    fixed.select_action(obs)
+    assert fixed.last_diagnostics.horizon.tolist() == [4, 4]
+    with pytest.raises(ValueError, match="fixed_horizon"):
+        AheadConfig(fixed_horizon=0)
 
 
 def test_execution_modes_query_when_they_should(backbone_path, monkeypatch):

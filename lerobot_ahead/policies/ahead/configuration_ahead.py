@@ -51,6 +51,8 @@ class AheadConfig(PreTrainedConfig):
     euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
+    fixed_horizon: None (the default): adaptive halting. K: roll out exactly K steps, no halting (the
+        paper's "Fixed horizon K" ablation, Table ablations-summary).
     decoder_hidden, alignment_hidden: MLP widths.
     alignment_target: what the alignment stage's action target (Eq. alignment-loss) decodes the real future
         tokens ``v_{t+k}`` with (the paper's decoder reads no proprioception; ours does, so the state is our
@@ -143,6 +145,7 @@ class AheadConfig(PreTrainedConfig):
 
     # Halting (Section 4.3, Eq. variance)
     tau_u: float | None = None
+    fixed_horizon: int | None = None
 
     # Decoder and alignment (Appendix A Eqs. decoder, grid-reassembly; "Feature Alignment Layer")
     decoder_hidden: int = 512
@@ -198,6 +201,8 @@ class AheadConfig(PreTrainedConfig):
         for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens", "rollout_stride"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--policy.{name}={getattr(self, name)} must be >= 1")
+        if self.fixed_horizon is not None and self.fixed_horizon < 1:
+            raise ValueError(f"--policy.fixed_horizon={self.fixed_horizon} must be >= 1 (or null: adaptive halting)")
         if self.n_samples < 2:
             raise ValueError("--policy.n_samples must be >= 2: the halting uncertainty is a sample variance")
         if self.encoder_dim % self.encoder_heads:

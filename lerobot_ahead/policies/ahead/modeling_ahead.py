@@ -289,7 +289,9 @@ class AheadPolicy(PreTrainedPolicy):
         instruction = self.instruction(batch)
         state = batch[OBS_STATE]
         tokens = self.backbone.encode_patches(self.backbone.preprocess_images(images))
-        prediction = self.model.predict(tokens, velocity, acceleration, instruction)
+        prediction = self.model.predict(
+            tokens, velocity, acceleration, instruction, fixed_horizon=self.config.fixed_horizon
+        )
         actions = self.backbone.decode_actions(prediction.tokens, instruction, state)
         fallback = not bool(torch.isfinite(actions).all())
         if fallback:
