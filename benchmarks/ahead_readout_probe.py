@@ -9,7 +9,10 @@ Paper: Section 4 (the predicted tokens are spliced into the grid the frozen deco
 object head, ``locate_object``), on token-cached frames ``t`` of held-out episodes, four grids go through
 that reading: the current tokens ``v_t``, the real future tokens ``v_{t+K}``, AHEAD's grid predicted ``K``
 steps ahead before the alignment layer, and after it. Each reading (object minus TCP, metres) is compared
-with the true offset at ``t`` from the dataset's ``privileged.object_position`` and the state's TCP. The
+with the true offset at ``t`` from the dataset's ``privileged.object_position`` and the state's TCP, and with
+the *lead target*: the object at ``t+K`` (``K`` rollout steps, ``K * rollout_stride`` frames) minus the TCP at
+``t``, what a perfect prediction of the object alone would show (the frame ``--oracle-object-lead-s`` renders
+in ``benchmarks/policy_success.py``, the ceiling docs/ahead.md measures). The
 alignment stage trains towards the decoder's output on ``v_{t+K}`` with the state at ``t``; for a VLA that
 reads its own hand from the image, that target carries the hand's motion over the horizon, and this probe
 shows how much of it the alignment layer learned. Prints a table, writes JSON (mean absolute error per axis
@@ -72,10 +75,11 @@ def probe(args: argparse.Namespace) -> dict:
             "(recorded by lerobot-ahead-sim-record)"
         )
     fps, frames_ahead = meta_probe.meta.fps, args.horizon * policy.config.rollout_stride
-    dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: [0.0, frames_ahead / fps]})
+    both = [0.0, frames_ahead / fps]
+    dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: both, OBJECT_KEY: both})
     pre, _ = make_ahead_pre_post_processors(policy.config)
     torch.manual_seed(args.seed)  # the rollout's noise and velocity samples
-    frames, read, true = [], {name: [] for name in GRIDS}, []
+    frames, read, true, lead = [], {name: [] for name in GRIDS}, [], []
     for episode in args.episodes:
         row = dataset.meta.episodes[episode]
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
@@ -83,18 +87,27 @@ def probe(args: argparse.Namespace) -> dict:
             item = dataset[index]
             for name, value in readings(policy, pre, item, args.horizon).items():
                 read[name].append(value)
-            true.append((item[OBJECT_KEY] - item["observation.state"][:3]).numpy())
+            tcp = item["observation.state"][:3]
+            true.append((item[OBJECT_KEY][0] - tcp).numpy())
+            lead.append((item[OBJECT_KEY][1] - tcp).numpy())
             frames.append({"episode": episode, "frame_index": int(item["frame_index"])})
     if not frames:
         raise SystemExit("ahead_readout_probe: no frame of these episodes has the horizon inside the episode")
-    truth = np.stack(true)
+    truth, lead_truth = np.stack(true), np.stack(lead)
+
+    def mae(error: np.ndarray) -> tuple[list[float], list[float]]:
+        se = error.std(0, ddof=1) / np.sqrt(len(error)) if len(error) > 1 else np.zeros(3)
+        return error.mean(0).tolist(), se.tolist()
+
     results = {}
     for name in GRIDS:
         values = np.stack(read[name])
-        error = np.abs(values - truth)
+        (mean_error, se), (lead_error, lead_se) = mae(np.abs(values - truth)), mae(np.abs(values - lead_truth))
         results[name] = {
-            "mae_m": error.mean(0).tolist(),
-            "se_m": (error.std(0, ddof=1) / np.sqrt(len(error))).tolist() if len(error) > 1 else [0.0] * 3,
+            "mae_m": mean_error,
+            "se_m": se,
+            "lead_mae_m": lead_error,
+            "lead_se_m": lead_se,
             "mean_reading_m": values.mean(0).tolist(),
         }
     return {
@@ -106,23 +119,33 @@ def probe(args: argparse.Namespace) -> dict:
         "frames_ahead": frames_ahead,
         "n_frames": len(frames),
         "true_mean_offset_m": truth.mean(0).tolist(),
+        "lead_mean_offset_m": lead_truth.mean(0).tolist(),
         "grids": results,
         "frames": frames,
     }
 
 
 def table(report: dict) -> str:
+    frames_ahead = report.get("frames_ahead", report["horizon"])
     lines = [
-        f"object-minus-TCP reading vs the true offset at t, {report['n_frames']} frames, K = {report['horizon']}",
-        "| grid | MAE x [cm] | MAE y | MAE z | mean reading x, y, z [cm] |",
-        "|---|---:|---:|---:|---|",
+        f"object-minus-TCP reading, {report['n_frames']} frames, K = {report['horizon']} steps ({frames_ahead} "
+        "frames): MAE against the true offset at t, and against the lead target (object at t+K minus TCP at t)",
+        "| grid | MAE x [cm] | MAE y | MAE z | lead MAE x | lead MAE y | lead MAE z | mean reading x, y, z [cm] |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
+
+    def cells(means: list[float], ses: list[float]) -> str:
+        return " | ".join(f"{100 * m:.1f} ± {100 * s:.1f}" for m, s in zip(means, ses, strict=True))
+
     for name, row in report["grids"].items():
-        mae = [f"{100 * m:.1f} ± {100 * s:.1f}" for m, s in zip(row["mae_m"], row["se_m"], strict=True)]
         mean = ", ".join(f"{100 * v:.1f}" for v in row["mean_reading_m"])
-        lines.append(f"| {name} | {' | '.join(mae)} | {mean} |")
+        lead = cells(row["lead_mae_m"], row["lead_se_m"]) if "lead_mae_m" in row else " | | "
+        lines.append(f"| {name} | {cells(row['mae_m'], row['se_m'])} | {lead} | {mean} |")
     truth = ", ".join(f"{100 * v:.1f}" for v in report["true_mean_offset_m"])
-    lines.append(f"| (true at t) | | | | {truth} |")
+    lines.append(f"| (true at t) | | | | | | | {truth} |")
+    if "lead_mean_offset_m" in report:
+        lead_truth = ", ".join(f"{100 * v:.1f}" for v in report["lead_mean_offset_m"])
+        lines.append(f"| (lead target) | | | | | | | {lead_truth} |")
     return "\n".join(lines)
 
 

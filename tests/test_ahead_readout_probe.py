@@ -60,7 +60,7 @@ def test_four_readings_against_the_true_offset(policy_path, backbone_path, tmp_p
     policy = AheadPolicy.from_pretrained(policy_path).eval()
     pre, _ = make_ahead_pre_post_processors(policy.config)
     dataset = LeRobotDataset("local/probe", root=root)
-    errors = []
+    errors, lead_errors = [], []
     for frame in report["frames"]:
         episode_start = int(dataset.meta.episodes[frame["episode"]]["dataset_from_index"])
         item = dataset[episode_start + frame["frame_index"]]
@@ -68,7 +68,10 @@ def test_four_readings_against_the_true_offset(policy_path, backbone_path, tmp_p
         tokens = item[OBS_VLA_TOKENS].view(1, 196, TOKEN_DIM)
         read = policy.backbone.policy.model.locate_object(tokens, state)[0].detach().numpy()
         errors.append(np.abs(read - (item[probe.OBJECT_KEY] - item[OBS_STATE][:3]).numpy()))
+        later = dataset[episode_start + frame["frame_index"] + 3][probe.OBJECT_KEY]  # K = 3 steps of 1 frame
+        lead_errors.append(np.abs(read - (later - item[OBS_STATE][:3]).numpy()))
     np.testing.assert_allclose(grids["current"]["mae_m"], np.mean(errors, 0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(grids["current"]["lead_mae_m"], np.mean(lead_errors, 0), rtol=1e-5, atol=1e-6)
 
 
 def test_a_dataset_without_the_object_position_is_named(policy_path, tmp_path):
