@@ -12,7 +12,10 @@ steps ahead before the alignment layer, and after it. Each reading (object minus
 with the true offset at ``t`` from the dataset's ``privileged.object_position`` and the state's TCP, and with
 the *lead target*: the object at ``t+K`` (``K`` rollout steps, ``K * rollout_stride`` frames) minus the TCP at
 ``t``, what a perfect prediction of the object alone would show (the frame ``--oracle-object-lead-s`` renders
-in ``benchmarks/policy_success.py``, the ceiling docs/ahead.md measures). The
+in ``benchmarks/policy_success.py``, the ceiling docs/ahead.md measures). A fifth grid, a diagnostic of what the
+prediction does to the VLA's reading of its own hand: the unaligned prediction spliced everywhere but within
+``--hand-radius`` patches of the TCP's patch (the TCP from the state, projected through the VLA's nominal
+camera, ``keypoint_camera_*``), where the current tokens stay. The
 alignment stage trains towards the decoder's output on ``v_{t+K}`` with the state at ``t``; for a VLA that
 reads its own hand from the image, that target carries the hand's motion over the horizon, and this probe
 shows how much of it the alignment layer learned. Prints a table, writes JSON (mean absolute error per axis
@@ -29,12 +32,20 @@ from pathlib import Path
 import numpy as np
 import torch
 
-GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned")
+GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned", "predicted_hand_kept")
 OBJECT_KEY = "privileged.object_position"
 
 
-def readings(policy, pre, item: dict, horizon: int) -> dict[str, np.ndarray]:
-    """The object head's offset reading of the four grids of one dataset item (module docstring)."""
+def hand_kept(selection, tcp: torch.Tensor, camera, cols: int, radius: int) -> torch.Tensor:
+    """``selection.keep`` without the selected tokens within ``radius`` patches (Chebyshev) of the TCP's patch."""
+    row, col = camera(tcp[None].float())[0].round()
+    token_row, token_col = selection.index // cols, selection.index % cols
+    near = ((token_row - row).abs() <= radius) & ((token_col - col).abs() <= radius)
+    return selection.keep & ~near
+
+
+def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dict[str, np.ndarray]:
+    """The object head's offset reading of the five grids of one dataset item (module docstring)."""
     from lerobot_ahead.policies.ahead.decoder import splice
     from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
 
@@ -54,6 +65,10 @@ def readings(policy, pre, item: dict, horizon: int) -> dict[str, np.ndarray]:
             "predicted_unaligned": splice(tokens[:1], final, selection.index, selection.keep),
             "predicted_aligned": splice(tokens[:1], model.alignment(final), selection.index, selection.keep),
         }
+        camera = backbone.policy.model.keypoint_camera
+        if camera is not None:
+            keep = hand_kept(selection, item["observation.state"][:3], camera, backbone.grid.cols, hand_radius)
+            grids["predicted_hand_kept"] = splice(tokens[:1], final, selection.index, keep)
         return {name: backbone.policy.model.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
 
 
@@ -85,7 +100,7 @@ def probe(args: argparse.Namespace) -> dict:
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
         for index in range(first + 2, stop - frames_ahead, args.every):  # 2 past frames for motion, K steps future
             item = dataset[index]
-            for name, value in readings(policy, pre, item, args.horizon).items():
+            for name, value in readings(policy, pre, item, args.horizon, args.hand_radius).items():
                 read[name].append(value)
             tcp = item["observation.state"][:3]
             true.append((item[OBJECT_KEY][0] - tcp).numpy())
@@ -100,7 +115,7 @@ def probe(args: argparse.Namespace) -> dict:
         return error.mean(0).tolist(), se.tolist()
 
     results = {}
-    for name in GRIDS:
+    for name in (g for g in GRIDS if read[g]):
         values = np.stack(read[name])
         (mean_error, se), (lead_error, lead_se) = mae(np.abs(values - truth)), mae(np.abs(values - lead_truth))
         results[name] = {
@@ -155,6 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
     parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
     parser.add_argument("--episodes", nargs="+", type=int, required=True, help="held-out episode indices")
+    parser.add_argument("--hand-radius", type=int, default=2, help="patches around the TCP kept current (grid 5)")
     parser.add_argument(
         "--horizon", type=int, default=8, help="K rollout steps (k_train); K * the checkpoint's rollout_stride frames"
     )

@@ -52,7 +52,7 @@ def test_four_readings_against_the_true_offset(policy_path, backbone_path, tmp_p
     argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
     probe.main([*argv, "--episodes", "0", "1", "--horizon", "3", "--every", "2", "--out", str(out)])
     report = json.loads(out.read_text())
-    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and set(report["grids"]) == set(probe.GRIDS)
+    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and set(report["grids"]) == set(probe.GRIDS[:4])
     grids = report["grids"]
     # an untrained alignment layer is the identity: the two predicted grids read the same
     np.testing.assert_allclose(grids["predicted_unaligned"]["mae_m"], grids["predicted_aligned"]["mae_m"], atol=1e-6)
@@ -79,3 +79,16 @@ def test_a_dataset_without_the_object_position_is_named(policy_path, tmp_path):
     argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
     with pytest.raises(SystemExit, match=r"privileged\.object_position"):
         probe.main([*argv, "--episodes", "0"])
+
+
+def test_hand_kept_drops_the_selected_tokens_around_the_tcp_patch():
+    from types import SimpleNamespace
+
+    index = torch.tensor([[0, 15, 30, 100, 195]])  # (row, col) on 14 columns: (0,0) (1,1) (2,2) (7,2) (13,13)
+    selection = SimpleNamespace(index=index, keep=torch.tensor([[True, True, True, True, False]]))
+
+    def camera(points):  # the TCP projects to patch (1, 1)
+        return torch.tensor([[1.2, 0.9]]).expand(len(points), 2)
+
+    keep = probe.hand_kept(selection, torch.zeros(3), camera, cols=14, radius=1)
+    assert keep.tolist() == [[False, False, False, True, False]]
