@@ -62,6 +62,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
+
 DEFAULT_OUT = "docs/benchmarks/ahead_prediction.json"
 CHANGE_THRESHOLD = 0.05
 CRITERION_K = 5
@@ -114,42 +116,6 @@ def ahead_predictions(
     selected = torch.zeros(tokens.shape[:2], dtype=torch.bool, device=tokens.device)
     selected.scatter_(1, index, keep)
     return torch.stack(grids, 1), selected
-
-
-def flow_shift(
-    tokens: Tensor,
-    velocity: Tensor,
-    acceleration: Tensor,
-    k: int,
-    dt: float,
-    grid: tuple[int, int],
-    patch_size: int,
-) -> Tensor:
-    """Forward-splat every token by its own constant-acceleration displacement (module docstring).
-
-    ``tokens (B, N, d)`` row-major over ``grid = (rows, cols)``, ``velocity/acceleration (B, N, 2)`` in
-    px/s, px/s^2 as ``(x right, y down)`` -> ``(B, N, d)``.
-    """
-    rows, cols = grid
-    b, n, _ = tokens.shape
-    if n != rows * cols:
-        raise ValueError(f"{n} tokens do not fill a {rows}x{cols} grid")
-    horizon = k * dt
-    shift = (velocity * horizon + 0.5 * acceleration * horizon**2) / patch_size  # (B, N, 2) in patches
-    position = torch.arange(n, device=tokens.device)
-    row = position // cols + torch.round(shift[..., 1]).long()
-    col = position % cols + torch.round(shift[..., 0]).long()
-    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
-    destination = torch.where(inside, row * cols + col, torch.zeros_like(row))
-    # unique priorities: larger displacement wins, ties go to the larger grid index (stable sort)
-    order = torch.argsort(shift.norm(dim=-1), dim=1, stable=True)  # (B, N) sources, ascending priority
-    rank = torch.empty_like(order).scatter_(1, order, position.expand(b, n).contiguous())
-    priority = torch.where(inside, rank, torch.full_like(rank, -1))
-    winner = torch.full((b, n), -1, dtype=torch.long, device=tokens.device)
-    winner.scatter_reduce_(1, destination, priority, reduce="amax", include_self=True)
-    source = order.gather(1, winner.clamp(min=0))  # (B, N) the token that lands on each patch
-    moved = tokens.gather(1, source[..., None].expand_as(tokens))
-    return torch.where((winner >= 0)[..., None], moved, tokens)
 
 
 def masked_mse(predicted: Tensor, actual: Tensor, mask: Tensor) -> Tensor:

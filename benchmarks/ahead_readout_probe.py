@@ -15,7 +15,9 @@ the *lead target*: the object at ``t+K`` (``K`` rollout steps, ``K * rollout_str
 in ``benchmarks/policy_success.py``, the ceiling docs/ahead.md measures). A fifth grid, a diagnostic of what the
 prediction does to the VLA's reading of its own hand: the unaligned prediction spliced everywhere but within
 ``--hand-radius`` patches of the TCP's patch (the TCP from the state, projected through the VLA's nominal
-camera, ``keypoint_camera_*``), where the current tokens stay. The
+camera, ``keypoint_camera_*``), where the current tokens stay. With that camera the probe also counts how
+often the object's patch now and ``K`` steps later is in the selected set ``S_t``: a prediction can only
+move the object to where ``S_t`` reaches (unselected tokens keep ``v_t``). The
 alignment stage trains towards the decoder's output on ``v_{t+K}`` with the state at ``t``; for a VLA that
 reads its own hand from the image, that target carries the hand's motion over the horizon, and this probe
 shows how much of it the alignment layer learned. Prints a table, writes JSON (mean absolute error per axis
@@ -34,6 +36,7 @@ import torch
 
 GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned", "predicted_hand_kept")
 OBJECT_KEY = "privileged.object_position"
+COVERAGE = ("object_selected_now", "object_selected_later")
 
 
 def hand_kept(selection, tcp: torch.Tensor, camera, cols: int, radius: int) -> torch.Tensor:
@@ -44,8 +47,15 @@ def hand_kept(selection, tcp: torch.Tensor, camera, cols: int, radius: int) -> t
     return selection.keep & ~near
 
 
+def patch_selected(selection, point: torch.Tensor, camera, cols: int) -> bool:
+    """Whether the patch ``point`` (world, (3,)) projects to is among the kept selected tokens (batch of 1)."""
+    row, col = camera(point[None].float())[0].round().long()
+    return bool(((selection.index[0] == row * cols + col) & selection.keep[0]).any())
+
+
 def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dict[str, np.ndarray]:
-    """The object head's offset reading of the five grids of one dataset item (module docstring)."""
+    """The object head's offset reading of the five grids of one dataset item (module docstring), and with the
+    VLA's camera whether the object's patch at t and at t+K is selected (``object_selected_now/_later``)."""
     from lerobot_ahead.policies.ahead.decoder import splice
     from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
 
@@ -69,7 +79,12 @@ def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dic
         if camera is not None:
             keep = hand_kept(selection, item["observation.state"][:3], camera, backbone.grid.cols, hand_radius)
             grids["predicted_hand_kept"] = splice(tokens[:1], final, selection.index, keep)
-        return {name: backbone.policy.model.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
+            cols = backbone.grid.cols
+            coverage = [patch_selected(selection, item[OBJECT_KEY][j], camera, cols) for j in (0, 1)]
+        read = {name: backbone.policy.model.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
+        if camera is not None:
+            read["object_selected_now"], read["object_selected_later"] = (np.array(float(c)) for c in coverage)
+        return read
 
 
 def probe(args: argparse.Namespace) -> dict:
@@ -94,7 +109,7 @@ def probe(args: argparse.Namespace) -> dict:
     dataset = LeRobotDataset(args.repo_id, root=args.root, delta_timestamps={OBS_VLA_TOKENS: both, OBJECT_KEY: both})
     pre, _ = make_ahead_pre_post_processors(policy.config)
     torch.manual_seed(args.seed)  # the rollout's noise and velocity samples
-    frames, read, true, lead = [], {name: [] for name in GRIDS}, [], []
+    frames, read, true, lead = [], {name: [] for name in (*GRIDS, *COVERAGE)}, [], []
     for episode in args.episodes:
         row = dataset.meta.episodes[episode]
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
@@ -136,6 +151,8 @@ def probe(args: argparse.Namespace) -> dict:
         "true_mean_offset_m": truth.mean(0).tolist(),
         "lead_mean_offset_m": lead_truth.mean(0).tolist(),
         "grids": results,
+        # share of frames whose object patch is in S_t, at t and at t+K (needs the VLA's camera; else null)
+        "object_selected": {name: float(np.mean(read[name])) if read[name] else None for name in COVERAGE},
         "frames": frames,
     }
 
@@ -161,6 +178,12 @@ def table(report: dict) -> str:
     if "lead_mean_offset_m" in report:
         lead_truth = ", ".join(f"{100 * v:.1f}" for v in report["lead_mean_offset_m"])
         lines.append(f"| (lead target) | | | | | | | {lead_truth} |")
+    selected = report.get("object_selected") or {}
+    if selected.get("object_selected_now") is not None:
+        lines.append(
+            f"object's patch in S_t: {100 * selected['object_selected_now']:.0f}% of frames now, "
+            f"{100 * selected['object_selected_later']:.0f}% at t+K"
+        )
     return "\n".join(lines)
 
 

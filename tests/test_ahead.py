@@ -272,6 +272,29 @@ def test_non_finite_prediction_falls_back_to_the_vla_action(policy, monkeypatch)
     assert torch.equal(action, real_decode(tokens, instruction, obs[OBS_STATE]))
 
 
+def test_kinematic_warp_predictor_decodes_the_warped_grid(backbone_path, monkeypatch):
+    """--policy.predictor=kinematic_warp: the frozen decoder gets the whole grid warped by the measured motion
+    over fixed_horizon steps (a token moving one patch a step lands 3 patches on), the horizon reported."""
+    from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
+
+    policy = AheadPolicy(ahead_config(backbone_path, predictor="kinematic_warp", fixed_horizon=3))
+    velocity = torch.zeros(2, 196, 2)
+    velocity[:, 20, 0] = 16.0 * 30  # one patch (16 px) per frame, to the right
+    monkeypatch.setattr(policy._motion, "update", lambda images: (velocity, torch.zeros_like(velocity)))
+    given = []
+    decode = policy.backbone.decode_actions
+    monkeypatch.setattr(policy.backbone, "decode_actions", lambda t, *a: given.append(t) or decode(t, *a))
+    obs = observation(seed=3)
+    policy.reset()
+    policy.predict_action_chunk(obs)
+    tokens = policy.backbone.encode_patches(policy.backbone.preprocess_images(obs[IMAGE]))
+    assert torch.equal(given[0][:, 23], tokens[:, 20])  # landed 3 patches to the right
+    assert torch.equal(given[0], flow_shift(tokens, velocity, torch.zeros_like(velocity), 3, 1 / 30, (14, 14), 16))
+    assert policy.last_diagnostics.horizon.tolist() == [3, 3]
+    with pytest.raises(ValueError, match="predictor"):
+        AheadConfig(predictor="crystal_ball")
+
+
 def test_save_and_reload_reproduce_actions(policy, tmp_path):
     policy.save_pretrained(tmp_path)
     reloaded = AheadPolicy.from_pretrained(str(tmp_path))

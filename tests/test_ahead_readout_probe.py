@@ -81,6 +81,19 @@ def test_a_dataset_without_the_object_position_is_named(policy_path, tmp_path):
         probe.main([*argv, "--episodes", "0"])
 
 
+def test_patch_selected_reads_the_kept_selection():
+    from types import SimpleNamespace
+
+    selection = SimpleNamespace(index=torch.tensor([[15, 30]]), keep=torch.tensor([[True, False]]))
+
+    def camera(points):  # every point projects to patch (1, 1) = index 15; (2, 2) = 30 is selected but not kept
+        return torch.tensor([[1.2, 0.9]]).expand(len(points), 2)
+
+    assert probe.patch_selected(selection, torch.zeros(3), camera, cols=14)
+    selection.keep = torch.tensor([[False, True]])
+    assert not probe.patch_selected(selection, torch.zeros(3), camera, cols=14)
+
+
 def test_hand_kept_drops_the_selected_tokens_around_the_tcp_patch():
     from types import SimpleNamespace
 

@@ -21,6 +21,7 @@ BACKBONE_ADAPTERS = ("minivla",)
 STAGES = ("world_model", "alignment")
 EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
 ALIGNMENT_TARGETS = ("current_state", "future_aim")
+PREDICTORS = ("world_model", "kinematic_warp")
 
 
 @PreTrainedConfig.register_subclass("ahead")
@@ -51,6 +52,10 @@ class AheadConfig(PreTrainedConfig):
     euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
+    predictor: ``world_model`` (the default, the paper's method) or ``kinematic_warp``, a diagnostic with nothing
+        learned: the frozen decoder is given the whole current grid with every token forward-splatted by its
+        own measured displacement over ``fixed_horizon`` (else K_max) steps (kinematic_warp.py, the prediction
+        benchmark's flow-shift baseline); how far the measured motion alone takes the VLA.
     fixed_horizon: None (the default): adaptive halting. K: roll out exactly K steps, no halting (the
         paper's "Fixed horizon K" ablation, Table ablations-summary).
     decoder_hidden, alignment_hidden: MLP widths.
@@ -146,6 +151,7 @@ class AheadConfig(PreTrainedConfig):
     # Halting (Section 4.3, Eq. variance)
     tau_u: float | None = None
     fixed_horizon: int | None = None
+    predictor: str = "world_model"
 
     # Decoder and alignment (Appendix A Eqs. decoder, grid-reassembly; "Feature Alignment Layer")
     decoder_hidden: int = 512
@@ -182,6 +188,8 @@ class AheadConfig(PreTrainedConfig):
                 f"--policy.alignment_target={self.alignment_target!r} is not known; "
                 f"valid: {', '.join(ALIGNMENT_TARGETS)}"
             )
+        if self.predictor not in PREDICTORS:
+            raise ValueError(f"--policy.predictor={self.predictor!r} is not known; valid: {', '.join(PREDICTORS)}")
         if self.execution_mode not in EXECUTION_MODES:
             raise ValueError(
                 f"--policy.execution_mode={self.execution_mode!r} is not known; valid: {', '.join(EXECUTION_MODES)}"

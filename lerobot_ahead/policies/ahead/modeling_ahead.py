@@ -39,6 +39,7 @@ from lerobot_ahead.datasets.sampling_weights import EpisodeWeights, resolve_weig
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import splice
+from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
 from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
 from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
 
@@ -289,10 +290,17 @@ class AheadPolicy(PreTrainedPolicy):
         instruction = self.instruction(batch)
         state = batch[OBS_STATE]
         tokens = self.backbone.encode_patches(self.backbone.preprocess_images(images))
-        prediction = self.model.predict(
-            tokens, velocity, acceleration, instruction, fixed_horizon=self.config.fixed_horizon
-        )
-        actions = self.backbone.decode_actions(prediction.tokens, instruction, state)
+        cfg = self.config
+        prediction = self.model.predict(tokens, velocity, acceleration, instruction, fixed_horizon=cfg.fixed_horizon)
+        predicted, horizon = prediction.tokens, prediction.horizon
+        if cfg.predictor == "kinematic_warp":  # the diagnostic predictor (configuration_ahead.py)
+            steps = cfg.fixed_horizon or cfg.k_max
+            grid = self.backbone.grid
+            predicted = flow_shift(
+                tokens, velocity, acceleration, steps, cfg.dt, (grid.rows, grid.cols), grid.patch_size
+            )
+            horizon = torch.full_like(horizon, steps)
+        actions = self.backbone.decode_actions(predicted, instruction, state)
         fallback = not bool(torch.isfinite(actions).all())
         if fallback:
             logging.warning("AHEAD: the predicted tokens gave a non-finite action; using the VLA's own action")
@@ -301,7 +309,7 @@ class AheadPolicy(PreTrainedPolicy):
                 raise FloatingPointError("the frozen VLA decoded a non-finite action from the current observation")
         selection, saliency = prediction.selection, prediction.saliency
         self.last_diagnostics = StepDiagnostics(
-            prediction.horizon,
+            horizon,
             prediction.uncertainty,
             selection.counts,
             saliency.scores,
