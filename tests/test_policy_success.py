@@ -101,3 +101,21 @@ def test_gripper_levels_snap_a_loaded_checkpoint_and_are_in_the_cell_key(backbon
     assert ps.cell_key({**base, "oracle_object_lead_s": 0.0}) == ps.cell_key(base)
     assert ps.cell_key({**base, "oracle_object_lead_s": 0.25}).endswith("|len=300|oracle_lead=0.25s")
     assert ps.cell_key({**base, "gripper_levels": [0.0, 0.2, 1.0]}).endswith("|len=300|grip=0,0.2,1")
+
+
+def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_policy, monkeypatch, capsys):
+    """--oracle-object-lead-s: every frame the policy sees is rendered with the target shifted ahead (counted
+    here), the record and key carry the lead; a negative lead is refused before anything runs."""
+    from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv
+
+    leads = []
+    monkeypatch.setattr(DynamicSceneEnv, "_shift_target_in_scene", lambda self, lead: leads.append(lead))
+    out = tmp_path / "oracle.json"
+    argv = [f"--policy.path={tiny_act_policy}", "--label=tiny_act", "--speeds", "10", "--episodes=1", "--workers=1"]
+    argv += ["--episode-length=3", "--latency-ms=90", f"--out={out}"]
+    assert ps.main([*argv, "--oracle-object-lead-s", "0.5"]) == 0
+    (record,) = json.loads(out.read_text())["results"]
+    assert record["oracle_object_lead_s"] == 0.5 and record["key"].endswith("|oracle_lead=0.5s")
+    assert len(leads) >= 3 and set(leads) == {0.5}  # the reset frame and one per step
+    assert ps.main([*argv, "--oracle-object-lead-s", "-1", "--fresh"]) == 2
+    assert "--oracle-object-lead-s" in capsys.readouterr().err
