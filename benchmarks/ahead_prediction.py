@@ -381,8 +381,7 @@ def run_benchmark(
             "halting": "none (rollout to k_max, tau_u ignored)",
             "change_threshold": CHANGE_THRESHOLD,
             "frame_rule": "evenly spaced t with 2 <= t and t + k_max * rollout_stride inside the episode",
-            "rollout_stride": policy.config.rollout_stride,
-            "frames_per_k": policy.config.rollout_stride,
+            "rollout_stride": policy.config.rollout_stride,  # frames per step k
             "flow_shift": "forward splat to the rounded destination patch of V k dt + A (k dt)^2 / 2; "
             "larger displacement wins collisions; patches nothing lands on keep v_t",
             "dt_s": 1.0 / dataset.meta.fps,

@@ -73,8 +73,8 @@ class AheadConfig(PreTrainedConfig):
     fps: control rate of the data and the env.
     rollout_stride: control steps per world-model rollout step (our addition; the paper's is 1). The
         kinematic update's ``dt`` is ``rollout_stride / fps`` and training asks for frames t, t+s, ...,
-        t+K_train*s, so K_max steps reach ``K_max * s`` frames ahead. For a VLA that needs more lead than
-        K_max = 10 frames (0.33 s at 30 Hz) give: the embedded one needs about 0.75 s at 20 cm/s, measured
+        t+K_train*s, so K_max steps reach ``K_max * s`` frames ahead: for a VLA that needs more lead than
+        K_max = 10 frames (0.33 s at 30 Hz) give. The embedded one needs about 0.75 s at 20 cm/s, measured
         with a perfect prediction (``benchmarks/policy_success.py --oracle-object-lead-s``, docs/ahead.md).
     sampling_weights_path: Stage 3's per-sequence sampling weights (Appendix A "Training Protocol",
         Phase 2: feature-distance factor 1-5 x source factor 1/3), the table written once by
@@ -176,24 +176,16 @@ class AheadConfig(PreTrainedConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.backbone_adapter not in BACKBONE_ADAPTERS:
-            raise ValueError(
-                f"--policy.backbone_adapter={self.backbone_adapter!r} is not known; "
-                f"valid: {', '.join(BACKBONE_ADAPTERS)}"
-            )
-        if self.stage not in STAGES:
-            raise ValueError(f"--policy.stage={self.stage!r} is not known; valid: {', '.join(STAGES)}")
-        if self.alignment_target not in ALIGNMENT_TARGETS:
-            raise ValueError(
-                f"--policy.alignment_target={self.alignment_target!r} is not known; "
-                f"valid: {', '.join(ALIGNMENT_TARGETS)}"
-            )
-        if self.predictor not in PREDICTORS:
-            raise ValueError(f"--policy.predictor={self.predictor!r} is not known; valid: {', '.join(PREDICTORS)}")
-        if self.execution_mode not in EXECUTION_MODES:
-            raise ValueError(
-                f"--policy.execution_mode={self.execution_mode!r} is not known; valid: {', '.join(EXECUTION_MODES)}"
-            )
+        choices = {
+            "backbone_adapter": BACKBONE_ADAPTERS,
+            "stage": STAGES,
+            "alignment_target": ALIGNMENT_TARGETS,
+            "predictor": PREDICTORS,
+            "execution_mode": EXECUTION_MODES,
+        }
+        for name, valid in choices.items():
+            if getattr(self, name) not in valid:
+                raise ValueError(f"--policy.{name}={getattr(self, name)!r} is not known; valid: {', '.join(valid)}")
         not_identity = {k: v for k, v in self.normalization_mapping.items() if v != NormalizationMode.IDENTITY}
         if not_identity:
             raise ValueError(
