@@ -2,7 +2,8 @@
 # 30 attempts, judged by hand with Appendix B "Success Criteria / Physical tasks").
 # Task (v): small soft net on the gripper; foam balls from the launcher 2 m away, angle and speed varied by hand.
 # The episodic strategy records every attempt, so the outcome can be scored (and re-checked) later.
-# Run (the policy is given on the command line; --policy.type=ahead is a later issue):
+# Run (the policy is given on the command line: an AHEAD checkpoint fine-tuned with
+# configs/ahead/finetune_xarm7_lab.yaml, or any LeRobot policy; tests/test_xarm7_ahead.py deploys one on the twin):
 #   lerobot-rollout --config_path=configs/xarm7/rollout_ballistic_catch.yaml --policy.path=<checkpoint or hub id> \
 #     --robot.ip=<box IP> --dataset.repo_id=<hf user>/eval_xarm7_ballistic_catch
 # On the twin, evaluate with lerobot-eval instead (the success criterion is automatic there):
