@@ -67,9 +67,9 @@ def run_cell(
     start, successes, steps, late, late_successes = time.perf_counter(), 0, 0, 0, 0
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
-        # The rolling-ball expert's plan is late when no point of the ball's path can be reached
-        # before the ball by its reach-time model (a steep incline at speed: the ball crosses the
-        # board in about a second); the pick experts always have a reachable plan.
+        # The rolling-ball expert's plan is late when its simulated reach gets the hand to no point of
+        # the ball's path before the ball (a steep incline at speed: the ball crosses the board in about
+        # a second); the pick experts always have a reachable plan. (The JSON key keeps its old name.)
         is_late = bool(getattr(driver.expert, "plan_slack_s", math.inf) < 0.0)
         offsets = ExecutionNoise(noise, driver.env.control_dt, SEED_BASE + i)
         done = False
@@ -102,7 +102,7 @@ def run_cell(
 
 
 def cell_text(row: dict) -> str:
-    """Success % ± s.e. (n), plus, where the expert's plan was late by its reach model in some episodes,
+    """Success % ± s.e. (n), plus, where the expert's plan was late by its simulated reach in some episodes,
     how many and the success over the others."""
     text = f"{row['pc_success']:.0f} ± {row['stderr']:.1f} (n={row['episodes']})"
     late = row.get("late_by_reach_model", 0)

@@ -61,3 +61,59 @@ def test_a_cup_another_driver_has_grasped_is_lifted_from_where_it_is():
     driver.close()
     assert fresh.phase is Phase.LIFT and action[4] == 1.0
     assert action[2] > height - 0.01  # on up from the hand's height, not back down to the grasp
+
+
+def _rolling_ball_driver(speed_cm_s: float, regime: str) -> ExpertDriver:
+    from lerobot_ahead.envs.configs import DynRollingBallEnvConfig
+
+    return ExpertDriver(DynRollingBallEnvConfig(speed_cm_s=speed_cm_s, regime=regime))
+
+
+def test_the_rolling_ball_experts_simulated_reach_is_what_the_arm_does():
+    """ball_expert.simulate_hand steps a copy of the env's controller as env.step does (latency included):
+    its TCP reference is the env's to rounding, the measured TCP within 1 cm of it, the first time the
+    hand counts as there within one control step of the measured one, and the straight-line bang-bang
+    time at the end-effector caps (the plan's screening bound) never later than the simulated arrival."""
+    from lerobot_ahead.experts.ball_expert import first_time_there, min_reach_time_s, simulate_hand
+
+    driver = _rolling_ball_driver(10.0, "constant")  # a slow ball: the hand settles before it comes
+    observation, _ = driver.reset(500000)
+    env, expert = driver.env, driver.expert
+    action = expert.act(env)
+    goal, start = action[:3].astype(float), env.privileged_state().tcp_position.copy()
+    predicted = simulate_hand(env, goal, float(action[3]), 1.5)
+    reference, measured = [], []
+    for _ in range(len(predicted)):
+        observation, _, terminated, truncated, _ = driver.step(driver.act(observation))
+        reference.append(env.controller.tcp_pose()[0])
+        measured.append(env.privileged_state().tcp_position.copy())
+        if terminated or truncated:
+            break
+    driver.close()
+    reference, measured = np.array(reference), np.array(measured)
+    np.testing.assert_allclose(predicted[: len(reference)], reference, atol=1e-6)
+    assert np.linalg.norm(measured - reference, axis=1).max() < 0.01
+    dt, limits = env.control_dt, env.controller.limits
+    arrival = first_time_there(predicted, goal, dt)
+    assert 0.3 < arrival < 1.2
+    assert abs(first_time_there(measured, goal, dt) - arrival) <= dt + 1e-9
+    distance = float(np.linalg.norm(goal - start)) - 0.03 * math.sqrt(2)
+    bound = min_reach_time_s(distance, limits.ee_speed_max_m_s, limits.ee_accel_max_m_s2)
+    assert env.latency_queue.latency_s + bound <= arrival
+
+
+def test_a_fast_ball_on_a_steep_incline_the_old_reach_model_called_late_is_stopped():
+    """Accelerating from 30 cm/s down a 12.9 degree incline, seed 500006: the linear reach model
+    (0.1 s + 1.4 s/m) found no point in time either, its least late point was behind the ball and the hand
+    missed it; by the simulated reach the plan is at most two control steps late, and the ball runs into
+    the fingers."""
+    driver = _rolling_ball_driver(30.0, "accelerate")
+    observation, _ = driver.reset(500006)
+    slack = driver.expert.plan_slack_s
+    done, info = False, {}
+    while not done:
+        observation, _, terminated, truncated, info = driver.step(driver.act(observation))
+        done = terminated or truncated
+    driver.close()
+    assert slack > -0.07
+    assert info["is_success"]

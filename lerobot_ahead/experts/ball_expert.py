@@ -6,12 +6,16 @@ contact). The expert reads the ball's future from the motion law.
 * Rolling ball: pick the *blocking point*, the earliest point of the path (within reach, before the
   board's end) that the hand reaches in time, with the fingers' closing axis across the path and
   the gripper half closed (a 4 cm gap: the 6.4 cm ball meets both fingers, and the 20 cm wide palm
-  above them). The reach time is modelled from this arm's measured point-to-point times
-  (``latency + REACH_OVERHEAD_S + d * REACH_S_PER_M`` for a distance ``d``); the hand need not be
-  settled, only there: the ball hitting a slow hand loses most of its speed. If no point can be
-  reached in time (a ball accelerating down a steep incline crosses the 1.2 m board in about a
-  second), take the point with the least lateness. Then go straight there, fingertips just above
-  the board, and wait for the ball.
+  above them). The reach is simulated, not modelled: a copy of the env's controller reference
+  (deterministic, robot-only; the arm tracks it within 7 mm) is stepped toward each candidate exactly
+  as the env steps it, latency included (the old linear model, 0.1 s + 1.4 s/m plus 0.1 s of slack,
+  was about 0.1 s pessimistic on this arm's measured moves). The hand need not be settled, only
+  there: within THERE_XY_M of the point and at most THERE_Z_M above it, low enough that the ball
+  (its centre 3.2 cm above the board) runs into the fingers. A straight-line bang-bang bound screens
+  the candidates first, so an episode's plan costs 0.1 s on average (at most about 0.6 s). If no
+  point can be reached in time (a ball accelerating down a steep incline crosses the 1.2 m board in
+  about a second), take the least late one. Then go straight there, fingertips just above the
+  board, and wait for the ball.
 * Resting ball (speed 0, the static variant of the success check: after first contact the ball
   must stay below 5 cm/s for 0.5 s): centre the open hand over the ball, lower the open fingers
   (8 cm) around it (6.4 cm) and, slowly at the end, the palm onto its top. A touch from the side
@@ -21,6 +25,8 @@ contact). The expert reads the ball's future from the motion law.
 
 from __future__ import annotations
 
+import copy
+import itertools
 import math
 
 import numpy as np
@@ -28,14 +34,25 @@ import numpy as np
 from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv, PrivilegedState
 from lerobot_ahead.envs.scenes.rolling_ball import BALL_RADIUS_M, BOARD_HALF_LENGTH_M
 from lerobot_ahead.experts.pick_expert import clamp_to_reach, grasp_yaw
+from lerobot_ahead.sim.controller import yaw_of_rotation
 
-FINGERTIPS_ABOVE_BOARD_M = 0.012
+# Fingertips above the board at the blocking point: below the ball's centre (3.2 cm), so it runs into
+# the fingers (measured, 40 episodes accelerating at 30 / 20 cm/s: 1.2 cm 33 / 35, 2 cm 34 / 37,
+# 2.5 cm 34 / 38, 3 cm 34 / 37, 3.5 cm 33 / 37 stopped; the higher the less the hand has to descend).
+FINGERTIPS_ABOVE_BOARD_M = 0.025
 HALF_CLOSED = 0.5  # gripper command: 4 cm between the fingers
-# Reach-time model of this arm (1 m/s cap, 5 m/s^2 up, braking at half that, P tail), measured:
-# 0.39 m in 0.77 s, 0.56 m in 1.07 s to within 2 cm, latency included.
-REACH_OVERHEAD_S = 0.1
-REACH_S_PER_M = 1.4
-SAFETY_S = 0.1  # extra slack wanted at the blocking point
+# Slack wanted at the blocking point: none, the reach is simulated. The earliest point in time is best: a
+# later one meets a faster ball, an earlier late one a hand still on its way (measured, 100 episodes
+# accelerating at 15 / 20 / 25 / 30 cm/s: 0 s 98 / 96 / 92 / 84 stopped, +0.034 s 96 / 91 / 89 / 83,
+# -0.034 s 97 / 95 / 90 / 83).
+SAFETY_S = 0.0
+PLAN_STEP_S = 1.0 / 30.0  # candidate blocking points: the ball's path at control-step times
+# The hand blocks once its TCP is within THERE_XY_M of the point horizontally and at most THERE_Z_M above
+# it (measured, 40 episodes accelerating at 30 cm/s, fingertips at 1.2 cm: 2 / 2, 3 / 3, 5 / 3 and
+# 3 / 4.5 cm all 33 stopped).
+THERE_XY_M = 0.03
+THERE_Z_M = 0.03
+LATE_LOOKAHEAD_S = 0.5  # how late a plan is simulated to be, at most
 HORIZON_S = 6.0
 BOARD_END_MARGIN_M = 0.06
 # Resting ball: the open fingers (8 cm) straddle it (6.4 cm) and the palm comes down on its top.
@@ -49,13 +66,56 @@ PALM_PRESS_M = 0.006  # commanded; the arm stops a few mm above a low target
 NOISE_FADE_M = 0.05  # DART noise fades to 0 over 5 cm of the descent
 
 
+def min_reach_time_s(distance_m: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
+    """Straight-line bang-bang time over ``distance_m`` under the end-effector caps (a lower bound)."""
+    if distance_m <= speed_max_m_s**2 / accel_max_m_s2:
+        return 2.0 * math.sqrt(distance_m / accel_max_m_s2)
+    return distance_m / speed_max_m_s + speed_max_m_s / accel_max_m_s2
+
+
+def simulate_hand(env: DynamicSceneEnv, goal: np.ndarray, yaw: float, duration_s: float) -> np.ndarray:
+    """Reference TCP positions (n, 3) at the end of each of the next control steps when ``goal`` and
+    ``yaw`` are commanded from now on: a copy of the env's controller, stepped exactly as ``env.step``
+    steps it (the arm holds its pose through the latency, as at an episode's start, where the expert
+    plans: no action pending yet; each control step split where a delayed action takes effect). The arm
+    tracks this reference within 7 mm."""
+    controller = copy.deepcopy(env.controller)
+    hold, rotation = controller.tcp_pose()
+    hold_yaw = yaw_of_rotation(rotation)
+    dt, substep = env.control_dt, env.model.opt.timestep
+    latency = env.latency_queue.latency_s
+    steps = math.ceil(duration_s / dt - 1e-9)
+    switches = [j * dt + latency for j in range(steps + 1)]
+    positions = np.empty((steps, 3))
+    for k in range(steps):
+        start = k * dt
+        bounds = [start, *[t for t in switches if start + 1e-9 < t < start + dt - 1e-9], start + dt]
+        done = 0
+        for seg_start, seg_end in itertools.pairwise(bounds):
+            n = round((seg_end - start) / substep) - done
+            if n > 0:
+                moving = seg_start + 1e-9 >= latency
+                controller.step(goal if moving else hold, yaw if moving else hold_yaw, n * substep)
+                done += n
+        positions[k] = controller.tcp_pose()[0]
+    return positions
+
+
+def first_time_there(positions: np.ndarray, goal: np.ndarray, control_dt: float) -> float:
+    """First time [s] the simulated hand counts as blocking at ``goal``: its TCP within THERE_XY_M of it
+    horizontally and at most THERE_Z_M above it; inf if never."""
+    xy = np.linalg.norm(positions[:, :2] - goal[:2], axis=1)
+    there = np.flatnonzero((xy <= THERE_XY_M) & (positions[:, 2] <= goal[2] + THERE_Z_M))
+    return float(there[0] + 1) * control_dt if there.size else math.inf
+
+
 class BallBlockExpert:
     """Chooses a blocking point once per episode, then holds the fingers there (module docstring)."""
 
     def __init__(self) -> None:
         self.block_point: np.ndarray | None = None
-        # Slack of the chosen blocking point by the reach-time model [s]: negative when no point of
-        # the path can be reached before the ball (the plan is then the least late one).
+        # Slack of the chosen blocking point by the simulated reach [s]: negative when no point of the
+        # path can be reached before the ball (the plan is then the least late one).
         self.plan_slack_s = math.inf
         self._yaw = 0.0
         self._static = False
@@ -76,35 +136,68 @@ class BallBlockExpert:
         return float(ball[2] - BALL_RADIUS_M)
 
     def _plan(self, env: DynamicSceneEnv, state: PrivilegedState) -> np.ndarray:
-        """The earliest reachable blocking point with SAFETY_S of slack, else the least late one."""
+        """The earliest blocking point the simulated hand reaches SAFETY_S before the ball, else the least late one.
+
+        Candidates are screened with a lower bound on the reach time (straight line, bang-bang) first: only
+        those it cannot rule out are simulated, in time order; when none is in time, in the order of the
+        bound's slack until the bound rules out beating the least late simulated one.
+        """
         scene = env.scene
         board_end = BOARD_HALF_LENGTH_M * math.cos(scene.episode.slope_rad) - BOARD_END_MARGIN_M
-        best, best_slack = None, -np.inf
-        for dt in np.arange(0.0, HORIZON_S, 1.0 / 60.0):
+        limits = env.controller.limits
+        candidates: list[tuple[float, np.ndarray, float]] = []  # (time from now, ball, upper bound on the slack)
+        for dt in np.arange(0.0, HORIZON_S, PLAN_STEP_S):
             ball = env.predict_object_position(state.time_s + dt)
             along = float(np.dot(ball - scene.board_point(0.0), scene.motion_direction()))
             if along > board_end:
                 break  # past the board's end
             if np.linalg.norm(clamp_to_reach(ball[:2]) - ball[:2]) > 1e-6:
                 continue  # out of reach
-            hand_goal = np.array([ball[0], ball[1], self._board_z(ball) + FINGERTIPS_ABOVE_BOARD_M])
-            distance = float(np.linalg.norm(hand_goal - state.tcp_position))
-            slack = dt - (state.latency_s + REACH_OVERHEAD_S + REACH_S_PER_M * distance)
-            if slack >= SAFETY_S:
-                self.plan_slack_s = slack
-                return ball
-            if slack > best_slack:
-                best, best_slack = ball, slack
-        self.plan_slack_s = best_slack
-        return best if best is not None else state.object_position.copy()
+            distance = float(np.linalg.norm(self._hand_goal(ball) - state.tcp_position))
+            distance = max(distance - math.hypot(THERE_XY_M, THERE_Z_M), 0.0)
+            bound = state.latency_s + min_reach_time_s(distance, limits.ee_speed_max_m_s, limits.ee_accel_max_m_s2)
+            candidates.append((float(dt), ball, float(dt) - bound))
+        simulated: dict[int, float] = {}
+
+        def slack_of(index: int) -> float:
+            if index not in simulated:
+                dt, ball, _ = candidates[index]
+                goal = self._hand_goal(ball)
+                positions = simulate_hand(env, goal, self._yaw, dt + LATE_LOOKAHEAD_S)
+                simulated[index] = dt - first_time_there(positions, goal, env.control_dt)
+            return simulated[index]
+
+        for index, (_, _, bound) in enumerate(candidates):
+            if bound >= SAFETY_S and slack_of(index) >= SAFETY_S:
+                return self._choose(candidates, index, simulated[index])
+        best = None
+        for index in sorted(range(len(candidates)), key=lambda i: -candidates[i][2]):
+            if best is not None and candidates[index][2] <= simulated[best]:
+                break
+            slack = slack_of(index)
+            if best is None or slack > simulated[best]:
+                best = index
+        if best is None:
+            self.plan_slack_s = -math.inf
+            return state.object_position.copy()
+        return self._choose(candidates, best, simulated[best])
+
+    def _choose(self, candidates: list[tuple[float, np.ndarray, float]], index: int, slack: float) -> np.ndarray:
+        """The blocking point of candidate ``index``, remembering its slack."""
+        self.plan_slack_s = slack
+        return candidates[index][1]
+
+    def _hand_goal(self, ball: np.ndarray) -> np.ndarray:
+        """The TCP target for blocking the ball at ``ball``: above it, fingertips just above the board."""
+        return np.array([ball[0], ball[1], self._board_z(ball) + FINGERTIPS_ABOVE_BOARD_M])
 
     def act(self, env: DynamicSceneEnv) -> np.ndarray:
         assert self.block_point is not None, "call reset(env) first"
         state = env.privileged_state()
         if self._static:
             return self._act_static(env, state)
-        z = self._board_z(self.block_point) + FINGERTIPS_ABOVE_BOARD_M
-        return self._command(self.block_point[:2], z, HALF_CLOSED)
+        goal = self._hand_goal(self.block_point)
+        return self._command(goal[:2], float(goal[2]), HALF_CLOSED)
 
     def _act_static(self, env: DynamicSceneEnv, state: PrivilegedState) -> np.ndarray:
         """Open hand centred over the ball, lowered until the palm rests on the ball's top."""

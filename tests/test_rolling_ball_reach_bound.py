@@ -1,0 +1,28 @@
+"""benchmarks/rolling_ball_reach_bound.py: the straight-line bound on unreachable rolling-ball episodes."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import rolling_ball_reach_bound as bound
+
+
+def test_a_tolerance_never_makes_more_episodes_unreachable_and_a_resting_ball_is_always_reachable():
+    counts = bound.count_unreachable(30.0, "accelerate", 3, [0.0, 0.05, 1.0])
+    assert 3 >= counts[0.0] >= counts[0.05] >= counts[1.0] == 0
+    assert bound.count_unreachable(0.0, "constant", 2, [0.0]) == {0.0: 0}
+
+
+def test_which_fast_balls_on_an_incline_are_out_of_reach():
+    """Accelerating from 30 cm/s: seed 500040 (15.0 degrees; the expert misses it) stays more than 10 cm from
+    any straight-line move at 1 m/s and 5 m/s^2, seed 500007 (14.6 degrees) is out of touch but within 10 cm,
+    seed 500000 (7.3 degrees) can be touched."""
+    gym_env, env = bound.make_env(30.0, "accelerate")
+    expected = {500040: (True, True), 500007: (True, False), 500000: (False, False)}
+    found = {}
+    for seed in expected:
+        env.reset(seed=seed)
+        found[seed] = (bound.unreachable(env, 0.0), bound.unreachable(env, 0.1))
+    gym_env.close()
+    assert found == expected
