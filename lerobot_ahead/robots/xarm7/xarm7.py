@@ -177,19 +177,23 @@ class XArm7(Robot):
     def disconnect(self) -> None:
         """Stop motion and leave servo mode, then close the link and cameras.
 
-        Safe to call at any time: after a dropped link, after a fault, or twice.
+        Safe to call at any time: after a dropped link, after a fault, or twice (LeRobot's ``Robot.__del__``
+        calls it again at garbage collection); only a call that released something logs.
         """
         self._stop_watchdog_thread()
+        released = self.link is not None
         with self._lock:
             self._watchdog.disarm()
             self._release_link()
         for camera in self.cameras.values():
             if camera.is_connected:
+                released = True
                 try:
                     camera.disconnect()
                 except Exception as e:
                     logger.warning("Could not disconnect camera %s: %s", camera, e)
-        logger.info("%s disconnected.", self)
+        if released:
+            logger.info("%s disconnected.", self)
 
     def _release_link(self) -> None:
         if self.link is None:
