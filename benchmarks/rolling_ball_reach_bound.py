@@ -6,7 +6,7 @@ where its simulated reach finds no point of the ball's path that the hand reache
 script bounds how many of those episodes any controller with the same limits could still save:
 
     .venv/bin/python benchmarks/rolling_ball_reach_bound.py [--episodes 100] [--speeds 20 25 30] \\
-        [--tolerances 0 0.03 0.1] [--regime accelerate]
+        [--tolerances 0 0.03 0.1] [--regime accelerate] [--out docs/benchmarks/rolling_ball_reach_bound.json]
 
 An episode counts as *unreachable* with tolerance ``r`` when for every point of the ball's path before
 the board's end, at 1/120 s steps, ``latency + t_min(d) > t``: ``t`` the time the ball is there, ``d``
@@ -21,8 +21,10 @@ ball, 10 cm lets any part of the hand within 10 cm of it count. Same env seeds a
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+from pathlib import Path
 
 import numpy as np
 
@@ -81,11 +83,23 @@ def main() -> None:
     parser.add_argument("--speeds", type=float, nargs="*", default=[20.0, 25.0, 30.0])
     parser.add_argument("--tolerances", type=float, nargs="*", default=[0.0, 0.03, 0.1], help="metres")
     parser.add_argument("--regime", default="accelerate")
+    parser.add_argument("--out", type=Path, default=Path("docs/benchmarks/rolling_ball_reach_bound.json"))
     args = parser.parse_args()
     print(f"unreachable episodes of {args.episodes} (straight-line bang-bang bound), regime {args.regime}")
+    rows = []
     for speed in args.speeds:
         counts = count_unreachable(speed, args.regime, args.episodes, args.tolerances)
         print(f"{speed:5g} cm/s  " + "  ".join(f"tolerance {t:g} m: {n}" for t, n in counts.items()), flush=True)
+        rows.append({"speed_cm_s": speed, "unreachable_by_tolerance_m": {str(t): n for t, n in counts.items()}})
+    settings = {
+        "episodes": args.episodes,
+        "regime": args.regime,
+        "tolerances_m": args.tolerances,
+        "seed_range": [SEED_BASE, SEED_BASE + args.episodes - 1],
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps({"settings": settings, "results": rows}, indent=1))
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":
