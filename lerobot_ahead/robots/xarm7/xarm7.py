@@ -153,7 +153,9 @@ class XArm7(Robot):
         self._fault = None
         if self.config.watchdog_thread and not self.config.teach_mode:
             self._start_watchdog_thread()
-        logger.info("%s connected to the xArm controller at %s.", self, self.config.ip)
+        # str(self), not self: a log record held by a handler (pytest's capture) must not keep the robot alive, or
+        # LeRobot's Robot.__del__ disconnects it, and logs, whenever that record is dropped
+        logger.info("%s connected to the xArm controller at %s.", str(self), self.config.ip)
 
     def configure(self) -> None:
         """Refuse an uncleared controller fault, mirror the safety box, enter the control mode."""
@@ -193,7 +195,7 @@ class XArm7(Robot):
                 except Exception as e:
                     logger.warning("Could not disconnect camera %s: %s", camera, e)
         if released:
-            logger.info("%s disconnected.", self)
+            logger.info("%s disconnected.", str(self))
 
     def _release_link(self) -> None:
         if self.link is None:

@@ -76,7 +76,7 @@ class XArm7Kinesthetic(Teleoperator):
         except BaseException:
             self.disconnect()
             raise
-        logger.info("%s: the xArm at %s is in joint-teaching mode; guide it by hand.", self, self.config.ip)
+        logger.info("%s: the xArm at %s is in joint-teaching mode; guide it by hand.", str(self), self.config.ip)
 
     def configure(self) -> None:
         """Refuse an uncleared controller fault, then enter joint-teaching mode (SDK mode 2)."""
