@@ -22,7 +22,6 @@ reachable only through :meth:`DynamicSceneEnv.privileged_state` and
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -33,7 +32,7 @@ import numpy as np
 
 from lerobot_ahead.envs.scene import DynamicScene
 from lerobot_ahead.sim.controller import EndEffectorController, GripperReference, yaw_of_rotation
-from lerobot_ahead.sim.latency import ActionLatencyQueue
+from lerobot_ahead.sim.latency import ActionLatencyQueue, control_segments
 from lerobot_ahead.sim.motion_profile import Regime
 from lerobot_ahead.sim.panda import FINGER_JOINT_NAMES, JOINT_NAMES, PANDA_HOME_Q, TCP_SITE
 from lerobot_ahead.sim.scene_builder import CAMERA_NAME, KEY_LIGHT_NAME, SceneBuilder
@@ -190,14 +189,8 @@ class DynamicSceneEnv(gym.Env):
         action = np.clip(action, ACTION_LOW, ACTION_HIGH)
         start = self.data.time
         self.latency_queue.push(start, action)
-        boundaries = [start, *self.latency_queue.switch_times_within(start, start + self.control_dt)]
-        boundaries.append(start + self.control_dt)
         substep = 0
-        for seg_start, seg_end in itertools.pairwise(boundaries):
-            command = self.latency_queue.command_at(seg_start)
-            n_sub = round((seg_end - start) / self.model.opt.timestep) - substep
-            if n_sub <= 0:
-                continue
+        for command, n_sub in control_segments(self.latency_queue, start, self.control_dt, self.model.opt.timestep):
             q_from = self.controller.q_ref.copy()
             q_to = self.controller.step(command[:3], float(command[3]), n_sub * self.model.opt.timestep)
             self.data.ctrl[self._arm_vel_act] = self.controller.qd_ref

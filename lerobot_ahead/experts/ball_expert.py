@@ -26,7 +26,6 @@ contact). The expert reads the ball's future from the motion law.
 from __future__ import annotations
 
 import copy
-import itertools
 import math
 
 import numpy as np
@@ -34,7 +33,7 @@ import numpy as np
 from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv, PrivilegedState
 from lerobot_ahead.envs.scenes.rolling_ball import BALL_RADIUS_M, BOARD_HALF_LENGTH_M
 from lerobot_ahead.experts.pick_expert import clamp_to_reach, grasp_yaw
-from lerobot_ahead.sim.controller import yaw_of_rotation
+from lerobot_ahead.sim.latency import control_segments
 
 # Fingertips above the board at the blocking point: below the ball's centre (3.2 cm), so it runs into
 # the fingers (measured, 40 episodes accelerating at 30 / 20 cm/s: 1.2 cm 33 / 35, 2 cm 34 / 37,
@@ -75,28 +74,18 @@ def min_reach_time_s(distance_m: float, speed_max_m_s: float, accel_max_m_s2: fl
 
 def simulate_hand(env: DynamicSceneEnv, goal: np.ndarray, yaw: float, duration_s: float) -> np.ndarray:
     """Reference TCP positions (n, 3) at the end of each of the next control steps when ``goal`` and
-    ``yaw`` are commanded from now on: a copy of the env's controller, stepped exactly as ``env.step``
-    steps it (the arm holds its pose through the latency, as at an episode's start, where the expert
-    plans: no action pending yet; each control step split where a delayed action takes effect). The arm
-    tracks this reference within 7 mm."""
-    controller = copy.deepcopy(env.controller)
-    hold, rotation = controller.tcp_pose()
-    hold_yaw = yaw_of_rotation(rotation)
-    dt, substep = env.control_dt, env.model.opt.timestep
-    latency = env.latency_queue.latency_s
-    steps = math.ceil(duration_s / dt - 1e-9)
-    switches = [j * dt + latency for j in range(steps + 1)]
-    positions = np.empty((steps, 3))
-    for k in range(steps):
-        start = k * dt
-        bounds = [start, *[t for t in switches if start + 1e-9 < t < start + dt - 1e-9], start + dt]
-        done = 0
-        for seg_start, seg_end in itertools.pairwise(bounds):
-            n = round((seg_end - start) / substep) - done
-            if n > 0:
-                moving = seg_start + 1e-9 >= latency
-                controller.step(goal if moving else hold, yaw if moving else hold_yaw, n * substep)
-                done += n
+    ``yaw`` are commanded from now on: copies of the env's controller and latency queue, stepped through
+    the same :func:`~lerobot_ahead.sim.latency.control_segments` as ``env.step`` (so pending actions and the
+    latency are what the env will execute). The arm tracks this reference within 7 mm."""
+    controller, queue = copy.deepcopy(env.controller), copy.deepcopy(env.latency_queue)
+    dt, substep, now = env.control_dt, env.model.opt.timestep, float(env.data.time)
+    command = np.array([*goal[:3], yaw, HALF_CLOSED])
+    positions = np.empty((math.ceil(duration_s / dt - 1e-9), 3))
+    for k in range(len(positions)):
+        start = now + k * dt
+        queue.push(start, command)
+        for segment_command, n_sub in control_segments(queue, start, dt, substep):
+            controller.step(segment_command[:3], float(segment_command[3]), n_sub * substep)
         positions[k] = controller.tcp_pose()[0]
     return positions
 

@@ -12,7 +12,9 @@ a pipelined inference server would deliver them; with zero latency an action app
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -48,3 +50,22 @@ class ActionLatencyQueue:
         if self._current is None:
             raise RuntimeError("ActionLatencyQueue.reset(hold_command) must be called before use")
         return self._current
+
+
+def control_segments(
+    queue: ActionLatencyQueue, start_s: float, control_dt: float, timestep: float
+) -> Iterator[tuple[np.ndarray, int]]:
+    """The commands in force over one control step from ``start_s`` and their physics substep counts.
+
+    An action taking effect inside the step splits it there; every substep runs under exactly one command.
+    The env's step and any planner that replays it (the rolling-ball expert) iterate this, so both see the
+    same segments.
+    """
+    boundaries = [start_s, *queue.switch_times_within(start_s, start_s + control_dt), start_s + control_dt]
+    done = 0
+    for seg_start, seg_end in itertools.pairwise(boundaries):
+        command = queue.command_at(seg_start)
+        n_sub = round((seg_end - start_s) / timestep) - done
+        if n_sub > 0:
+            yield command, n_sub
+            done += n_sub
