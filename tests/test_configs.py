@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 from lerobot.configs import parser
 
 from lerobot_ahead.scripts.sim_record import SimRecordConfig
@@ -29,10 +30,14 @@ def test_train_configs_parse(path, monkeypatch):
 
     import lerobot_ahead  # noqa: F401  (registers the policy type)
 
-    monkeypatch.setattr(sys, "argv", ["lerobot-train", f"--config_path={path}"])
+    argv = ["lerobot-train", f"--config_path={path}"]
+    if "policy" not in yaml.safe_load(path.read_text()):  # a fine-tune: the policy comes from --policy.path
+        argv.append(f"--policy.path={CONFIGS.parent / 'checkpoints' / 'minivla_static'}")
+    monkeypatch.setattr(sys, "argv", argv)
 
     @parser.wrap()
     def parse(cfg: TrainPipelineConfig) -> TrainPipelineConfig:
+        cfg.validate()  # where lerobot-train loads a --policy.path
         return cfg
 
     cfg = parse()

@@ -204,3 +204,32 @@ def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
     static.unwrapped.oracle_object_lead_s = 0.5
     np.testing.assert_array_equal(static.unwrapped._render_frame(), plain)
     static.close()
+
+
+@pytest.mark.parametrize(
+    ("cfg_cls", "geom_prefix"), [(DynConveyorEnvConfig, "conveyor_housing"), (DynBeamEnvConfig, "beam_post_")]
+)
+def test_supports_stand_on_the_table_at_every_height(cfg_cls, geom_prefix):
+    """The conveyor's housing and the beam's posts run from under the support down into the table at both
+    ends of its height range (so their visible length is the height), and never touch anything."""
+    import mujoco
+
+    from lerobot_ahead.envs.scenes.beam import BEAM_TOP_RANGE_M
+    from lerobot_ahead.envs.scenes.conveyor import BELT_HEIGHT_RANGE_M
+    from lerobot_ahead.sim.scene_builder import TABLE_TOP_Z
+
+    heights = BELT_HEIGHT_RANGE_M if cfg_cls is DynConveyorEnvConfig else BEAM_TOP_RANGE_M
+    env = make(cfg_cls, speed_cm_s=0.0)
+    env.reset(seed=3)
+    scene, model, data = env.unwrapped.scene, env.unwrapped.model, env.unwrapped.data
+    geoms = [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(geom_prefix)]
+    assert geoms
+    track = model.body(scene.track_body).id
+    for height in heights:
+        model.body_pos[track][2] = height
+        mujoco.mj_forward(model, data)
+        for g in geoms:
+            top, bottom = data.geom_xpos[g][2] + model.geom_size[g][2], data.geom_xpos[g][2] - model.geom_size[g][2]
+            assert bottom < TABLE_TOP_Z - 0.005 and height - 0.05 < top < height
+            assert model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
+    env.close()

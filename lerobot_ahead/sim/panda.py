@@ -48,7 +48,7 @@ class PandaLimits:
 
     Joint limits are in rad, rad/s, rad/s^2 and N m. The Cartesian limits are the datasheet's
     (1.7 m/s, 13 m/s^2) capped lower by default: the paper's setup does not state its speed, and a
-    1.0 m/s cap with 4 m/s^2 is what a Panda runs safely in a tabletop cell; both are configurable.
+    1.0 m/s cap with 5 m/s^2 is what a Panda runs safely in a tabletop cell; both are configurable.
     Gripper: Franka Hand, 80 mm stroke, 70 N continuous force, width speed 0.1 m/s.
     """
 

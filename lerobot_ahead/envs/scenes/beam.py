@@ -3,7 +3,10 @@
 Paper: Appendix B "Beam + cup": a red cup slides along a horizontal beam at a randomized speed
 between 5 and 20 cm/s; the robot must grasp it from above. Randomized per episode: beam orientation
 (yaw within +-30 degrees of the robot's lateral axis), beam height and position, starting position.
-The cup rides a thin carriage that slides along the top of the beam.
+The cup rides a thin carriage that slides along the top of the beam. The beam stands on posts down
+to the table, so one camera sees how high it is (a small CNN read the height from the cup's
+surroundings to 0.3 cm with them, 2.0 cm, the spread, without: docs/minivla.md, "Supports that show
+their height").
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ BEAM_HALF_LENGTH_M = 0.6
 BEAM_TOP_RANGE_M = (0.06, 0.14)
 BEAM_YAW_RANGE_RAD = (-math.radians(30), math.radians(30))
 CARRIAGE_HALF_THICKNESS_M = 0.004
+POSTS = 9  # 14 cm apart: one within 7 cm of the cup wherever it is
+POST_HALF_HEIGHT_M = 0.09  # reaches below the table top at every beam height
 
 
 class BeamScene(CarriedCupScene):
@@ -47,6 +52,14 @@ class BeamScene(CarriedCupScene):
         beam = (
             f'<geom name="beam_geom" type="box" size="0.018 {BEAM_HALF_LENGTH_M} 0.015" '
             f'pos="0 0 {-2 * CARRIAGE_HALF_THICKNESS_M - 0.015}" rgba="0.62 0.64 0.68 1" {VISUAL_ONLY}/>'
+        )
+        # posts from the beam down through the table top (which hides the rest): their visible length is the
+        # beam's height, which one camera sees no other way (module docstring)
+        post_z = -2 * CARRIAGE_HALF_THICKNESS_M - 0.03 - POST_HALF_HEIGHT_M
+        beam += "".join(
+            f'<geom name="beam_post_{i}" type="box" size="0.007 0.007 {POST_HALF_HEIGHT_M}" '
+            f'pos="0 {y:.3f} {post_z}" rgba="0.33 0.45 0.62 1" {VISUAL_ONLY}/>'
+            for i, y in enumerate(np.linspace(-BEAM_HALF_LENGTH_M + 0.03, BEAM_HALF_LENGTH_M - 0.03, POSTS))
         )
         carriage = (
             '<body name="beam_carriage"><joint name="carriage_slide" type="slide" axis="0 1 0" damping="0"/>'

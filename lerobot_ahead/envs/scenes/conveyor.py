@@ -4,6 +4,10 @@ Paper: Appendix B "Conveyor + cup": a conveyor belt transports a red cup across 
 randomized speed between 5 and 25 cm/s (the speed sweep goes to 40 cm/s); the robot must pick the
 cup before it leaves the workspace. Randomized per episode: belt speed, the cup's spawn position
 along the belt, belt height (plus belt distance from the robot and running direction).
+
+The belt stands on a housing down to the table, so its side shows how high the belt is: with one
+jittered camera and a floating belt a small CNN read the height from the cup's surroundings no better
+than 1.3 cm, with the housing to 0.2 cm (docs/minivla.md, "Supports that show their height").
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ BELT_HALF_LENGTH_M = 3.0  # long enough for 40 cm/s over a 10 s episode without 
 BELT_HALF_THICKNESS_M = 0.005
 BELT_HEIGHT_RANGE_M = (0.03, 0.10)  # belt top above the table
 BELT_X_RANGE_M = (0.45, 0.60)
+FRAME_DEPTH_M = 0.022  # the frame under the belt top
+HOUSING_HALF_HEIGHT_M = 0.07  # reaches below the table top at every belt height
 
 
 class ConveyorScene(CarriedCupScene):
@@ -45,6 +51,10 @@ class ConveyorScene(CarriedCupScene):
             f'<geom type="box" size="0.1 0.75 0.01" pos="0 0 -0.012" rgba="0.55 0.56 0.6 1" {VISUAL_ONLY}/>'
             f'<geom type="box" size="0.006 0.75 0.018" pos="0.094 0 -0.004" rgba="0.55 0.56 0.6 1" {VISUAL_ONLY}/>'
             f'<geom type="box" size="0.006 0.75 0.018" pos="-0.094 0 -0.004" rgba="0.55 0.56 0.6 1" {VISUAL_ONLY}/>'
+            # the housing, from the frame down through the table top (which hides the rest): its visible side
+            # shows the belt's height, which one camera sees no other way (docs/minivla.md, "Supports")
+            f'<geom name="conveyor_housing" type="box" size="0.095 0.75 {HOUSING_HALF_HEIGHT_M}" '
+            f'pos="0 0 {-FRAME_DEPTH_M - HOUSING_HALF_HEIGHT_M}" rgba="0.33 0.45 0.62 1" {VISUAL_ONLY}/>'
         )
         belt = (
             '<body name="conveyor_belt"><joint name="belt_slide" type="slide" axis="0 1 0" damping="0"/>'
