@@ -25,12 +25,13 @@ def test_sim_record_configs_parse(path, monkeypatch):
 
 
 @pytest.mark.parametrize("path", sorted((CONFIGS / "minivla").glob("*.yaml")), ids=lambda p: p.name)
-def test_train_configs_parse(path, monkeypatch):
+def test_train_configs_parse(path, monkeypatch, tmp_path):
     from lerobot.configs.train import TrainPipelineConfig
 
     import lerobot_ahead  # noqa: F401  (registers the policy type)
 
-    argv = ["lerobot-train", f"--config_path={path}"]
+    # a fresh output dir: validate() refuses an existing one
+    argv = ["lerobot-train", f"--config_path={path}", f"--output_dir={tmp_path / 'train'}"]
     if "policy" not in yaml.safe_load(path.read_text()):  # a fine-tune: the policy comes from --policy.path
         argv.append(f"--policy.path={CONFIGS.parent / 'checkpoints' / 'minivla_static'}")
     monkeypatch.setattr(sys, "argv", argv)
