@@ -32,15 +32,9 @@ import torch
 from torch import nn
 
 DEFAULT_OUT = Path("docs/benchmarks/support_height_readability.json")
-SUPPORT_GEOMS = {"dyn_conveyor": "conveyor_housing", "dyn_beam": "beam_post_"}
+SUPPORT_SCENES = ("dyn_conveyor", "dyn_beam")  # the scenes whose support height is drawn per episode
 CROP_HALF_PX = 24
 TRAIN_SEED_BASE, TEST_SEED_BASE = 300000, 400000
-
-
-def support_geoms(model, env_name: str) -> list[int]:
-    """Geom ids of the scene's visible support (the housing, the posts)."""
-    prefix = SUPPORT_GEOMS[env_name]
-    return [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(prefix)]
 
 
 def cup_crops(env_name: str, seeds: range, hidden: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -48,9 +42,9 @@ def cup_crops(env_name: str, seeds: range, hidden: bool) -> tuple[np.ndarray, np
     from lerobot_ahead.envs.factory import make_dynamic_scene_env
 
     env = make_dynamic_scene_env(env_name, speed_cm_s=0.0)
-    geoms = support_geoms(env.model, env_name)
+    geoms = env.scene.support_geoms(env.model)
     if not geoms:
-        raise SystemExit(f"support_height_readability: {env_name} has no {SUPPORT_GEOMS[env_name]} geoms")
+        raise SystemExit(f"support_height_readability: {env_name} has no support geoms to show or hide")
     if hidden:
         env.model.geom_rgba[geoms, 3] = 0.0
     crops, heights = [], []
@@ -61,7 +55,7 @@ def cup_crops(env_name: str, seeds: range, hidden: bool) -> tuple[np.ndarray, np
             red = (image[..., 0] > 100) & (image[..., 1] < 60) & (image[..., 2] < 60)
             rows, cols = np.nonzero(red)
             if rows.size == 0:
-                continue  # the cup out of view (does not happen at speed 0; kept honest rather than cropped blind)
+                continue  # the cup out of view: no crop to read (the row's test_crops says how many were used)
             r, c = int(rows.mean()), int(cols.mean())
             padded = np.pad(image, ((CROP_HALF_PX,) * 2, (CROP_HALF_PX,) * 2, (0, 0)))
             crop = padded[r : r + 2 * CROP_HALF_PX, c : c + 2 * CROP_HALF_PX]
@@ -124,7 +118,7 @@ def readability(env_name: str, hidden: bool, n_train: int, n_test: int, steps: i
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", nargs="+", default=list(SUPPORT_GEOMS), choices=list(SUPPORT_GEOMS))
+    parser.add_argument("--env", nargs="+", default=list(SUPPORT_SCENES), choices=SUPPORT_SCENES)
     parser.add_argument("--supports", nargs="+", default=["hidden", "shown"], choices=["hidden", "shown"])
     parser.add_argument("--train", type=int, default=1500)
     parser.add_argument("--test", type=int, default=300)

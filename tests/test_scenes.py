@@ -206,15 +206,13 @@ def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
     static.close()
 
 
-@pytest.mark.parametrize(
-    ("cfg_cls", "geom_prefix"), [(DynConveyorEnvConfig, "conveyor_housing"), (DynBeamEnvConfig, "beam_post_")]
-)
-def test_supports_stand_on_the_table_at_every_height(cfg_cls, geom_prefix):
+@pytest.mark.parametrize("cfg_cls", [DynConveyorEnvConfig, DynBeamEnvConfig])
+def test_supports_stand_on_the_table_at_every_height(cfg_cls):
     """The conveyor's housing and the beam's posts run from under the support down into the table at both
     ends of its height range (so their visible length is the height), and never touch anything."""
     import mujoco
 
-    from lerobot_ahead.envs.scenes.beam import BEAM_TOP_RANGE_M
+    from lerobot_ahead.envs.scenes.beam import BEAM_TOP_RANGE_M, POSTS
     from lerobot_ahead.envs.scenes.conveyor import BELT_HEIGHT_RANGE_M
     from lerobot_ahead.sim.scene_builder import TABLE_TOP_Z
 
@@ -222,8 +220,8 @@ def test_supports_stand_on_the_table_at_every_height(cfg_cls, geom_prefix):
     env = make(cfg_cls, speed_cm_s=0.0)
     env.reset(seed=3)
     scene, model, data = env.unwrapped.scene, env.unwrapped.model, env.unwrapped.data
-    geoms = [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(geom_prefix)]
-    assert geoms
+    geoms = scene.support_geoms(model)
+    assert len(geoms) == (1 if cfg_cls is DynConveyorEnvConfig else POSTS)
     track = model.body(scene.track_body).id
     for height in heights:
         model.body_pos[track][2] = height

@@ -5,8 +5,8 @@ between 5 and 20 cm/s; the robot must grasp it from above. Randomized per episod
 (yaw within +-30 degrees of the robot's lateral axis), beam height and position, starting position.
 The cup rides a thin carriage that slides along the top of the beam. The beam stands on posts down
 to the table, so one camera sees how high it is (a small CNN read the height from the cup's
-surroundings to 0.3 cm with them, 2.0 cm, the spread, without: docs/minivla.md, "Supports that show
-their height").
+surroundings to 0.3 cm with them, 1.5 cm without, where the mean height alone is 2.0 cm off:
+docs/minivla.md, "Supports that show their height").
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ class BeamScene(CarriedCupScene):
     )
     carrier_joint = "carriage_slide"
     track_body = "beam_track"
+    support_geom_prefix = "beam_post_"
 
     def build(self, builder: SceneBuilder) -> None:
         # The track origin is the top surface of the carriage; the beam hangs below it.

@@ -65,6 +65,8 @@ class CarriedCupScene(DynamicScene):
     carrier_joint = ""  # name of the carrier's slide joint (set by subclasses)
     track_body = ""
     cup_rides_on_top = True  # False for the pusher, which pushes the cup from behind
+    # name prefix of the visual geoms that stand the support on the table (conveyor, beam; none: "")
+    support_geom_prefix = ""
 
     def bind(self, model: mujoco.MjModel) -> None:
         self.model = model
@@ -91,6 +93,12 @@ class CarriedCupScene(DynamicScene):
     def cup_rest_height(self) -> float:
         """Height of the cup's centre at rest on its support."""
         return self.support_height() + CUP_HALF_HEIGHT_M
+
+    def support_geoms(self, model: mujoco.MjModel) -> list[int]:
+        """Ids of the visual geoms whose visible length shows the support's height (none for the pusher)."""
+        if not self.support_geom_prefix:
+            return []
+        return [g for g in range(model.ngeom) if (model.geom(g).name or "").startswith(self.support_geom_prefix)]
 
     def support_height(self) -> float:
         raise NotImplementedError

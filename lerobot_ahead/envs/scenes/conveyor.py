@@ -45,6 +45,7 @@ class ConveyorScene(CarriedCupScene):
     )
     carrier_joint = "belt_slide"
     track_body = "conveyor_track"
+    support_geom_prefix = "conveyor_housing"
 
     def build(self, builder: SceneBuilder) -> None:
         frame = (
