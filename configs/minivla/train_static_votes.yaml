@@ -12,8 +12,11 @@
 # on the conveyor alone it votes within 0.116 patches at step 950 against 0.18 for the linear stem.
 # Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
 # Run:  lerobot-train --config_path=configs/minivla/train_static_votes.yaml
-# The shipped checkpoints/minivla_static is checkpoint 002400 of this run (46 min here, ~1.1 s/step): static success
-# conveyor 56%, beam 46%, pole push 96%, rolling ball 92% (100 episodes each; docs/minivla.md). Resume an interrupted run with
+# Checkpoint 002400 of this run on the scenes before the supports (46 min here on 2026-12-18, ~1.1 s/step) is
+# what the shipped checkpoints/minivla_static was fine-tuned from (configs/minivla/finetune_static_supports.yaml):
+# static success conveyor 56%, beam 46%, pole push 96%, rolling ball 92% (100 episodes each; docs/minivla.md).
+# On the scenes with supports and --policy.camera_height_loss_weight=5.0 (74 min on 2026-12-21's slower VM):
+# 89 / 84 / 80 / 65% (docs/minivla.md, "From scratch on the scenes with supports"; not shipped). Resume an interrupted run with
 #   lerobot-train --config_path=outputs/train/minivla_static_votes/checkpoints/last/pretrained_model/train_config.json --resume=true
 dataset:
   repo_id: local/static_votes_4scenes_rel
