@@ -32,6 +32,9 @@ Protocol choices (the paper leaves them open):
 frame it sees shows the target object where the scene's motion law puts it ``L`` seconds ahead (its
 rendered geoms moved, its physics untouched, the robot as it is; only while the object still follows that
 law), a perfect prediction of the object. Off (0) by default; a cell with a lead is its own cell.
+``--oracle-lead-full-distance-cm D`` makes that lead a horizon chosen per step: ``L * min(1, d / D)`` with
+``d`` the hand's horizontal distance to the object, so the full lead while the hand is far and none once it
+is on the object.
 
 Resumable: cells already in the JSON are skipped (``--fresh`` reruns the requested cells; other cells
 in the file are kept). The JSON is rewritten atomically (temp file + ``os.replace``) after every finished
@@ -83,6 +86,7 @@ def cell_key(cell: dict) -> str:
         f"{cell['latency_ms']:g}ms|nas={nas}|len={cell['episode_length']}"
         + ("" if not cell.get("gripper_levels") else "|grip=" + ",".join(f"{v:g}" for v in cell["gripper_levels"]))
         + ("" if not cell.get("oracle_object_lead_s") else f"|oracle_lead={cell['oracle_object_lead_s']:g}s")
+        + ("" if not cell.get("oracle_lead_full_distance_cm") else f"@{cell['oracle_lead_full_distance_cm']:g}cm")
     )
 
 
@@ -150,6 +154,10 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
         raise BenchmarkInputError("--seed-base must be >= 0")
     if any(not (lead >= 0.0 and math.isfinite(lead)) for lead in args.oracle_object_lead_s):
         raise BenchmarkInputError("--oracle-object-lead-s: give finite leads >= 0 [s] (0: the real frame)")
+    if any(not (d > 0.0 and math.isfinite(d)) for d in args.oracle_lead_full_distance_cm or []):
+        raise BenchmarkInputError("--oracle-lead-full-distance-cm: give finite distances > 0 [cm]")
+    if args.oracle_lead_full_distance_cm and not any(args.oracle_object_lead_s):
+        raise BenchmarkInputError("--oracle-lead-full-distance-cm scales a lead: give --oracle-object-lead-s > 0")
     if not args.speeds:
         raise BenchmarkInputError("--speeds: give at least one speed [cm/s]")
     for env in args.env:  # unknown env names first: they make every other message moot
@@ -158,7 +166,10 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
     cells = []
     for env in args.env:
         for regime in args.regime:
-            for latency, lead in itertools.product(args.latency_ms or [None], args.oracle_object_lead_s):
+            grid = itertools.product(
+                args.latency_ms or [None], args.oracle_object_lead_s, args.oracle_lead_full_distance_cm or [None]
+            )
+            for latency, lead, full_distance in grid:
                 for speed in args.speeds:
                     env_cfg = make_env_config(env, speed, regime, latency, args.episode_length)
                     cell = {
@@ -175,6 +186,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "n_action_steps_override": args.n_action_steps,
                         "gripper_levels": args.gripper_levels,
                         "oracle_object_lead_s": lead,
+                        "oracle_lead_full_distance_cm": full_distance if lead else None,
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -278,6 +290,7 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
     vec_env = envs[env_cfg.type][0]
     for scene_env in vec_env.envs:  # the privileged oracle render (0: off, the real frame)
         scene_env.unwrapped.oracle_object_lead_s = float(cell.get("oracle_object_lead_s") or 0.0)
+        scene_env.unwrapped.oracle_lead_full_distance_m = float(cell.get("oracle_lead_full_distance_cm") or 0.0) / 100
     env = _episode_length_wrapper(vec_env)
     amp = torch.autocast(device_type=policy.config.device) if policy_cfg.use_amp else contextlib.nullcontext()
     t0, episodes = time.time(), []
@@ -428,7 +441,10 @@ def render_markdown(rows: list[dict]) -> str:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         lead = r.get("oracle_object_lead_s")
-        label = r["label"] + (f" (oracle lead {lead:g} s)" if lead else "")
+        full = r.get("oracle_lead_full_distance_cm")
+        label = r["label"]
+        if lead:
+            label += f" (oracle lead {lead:g} s" + (f", full at >= {full:g} cm)" if full else ")")
         groups[(label, r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
     lines = [
         "| method | env | regime | speed [cm/s] | latency [ms] | n_action_steps | episodes | success [%] | ± over |",
@@ -483,6 +499,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=[0.0],
         help="privileged ceiling of predict-then-act: the policy sees the target object rendered where it will "
         "be this many seconds ahead, the robot as it is (0, the default: the real frame)",
+    )
+    parser.add_argument(
+        "--oracle-lead-full-distance-cm",
+        nargs="+",
+        type=float,
+        default=None,
+        help="scale the oracle lead by the hand's horizontal distance to the object: the full lead at this "
+        "distance or further, linearly less nearer, none at contact (default: a fixed lead)",
     )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")

@@ -100,6 +100,8 @@ def test_gripper_levels_snap_a_loaded_checkpoint_and_are_in_the_cell_key(backbon
     assert ps.cell_key(base) == "m|train_seed=-|dyn_conveyor|constant|0cm/s|158ms|nas=1|len=300"
     assert ps.cell_key({**base, "oracle_object_lead_s": 0.0}) == ps.cell_key(base)
     assert ps.cell_key({**base, "oracle_object_lead_s": 0.25}).endswith("|len=300|oracle_lead=0.25s")
+    scaled = {**base, "oracle_object_lead_s": 1.0, "oracle_lead_full_distance_cm": 15.0}
+    assert ps.cell_key(scaled).endswith("|oracle_lead=1s@15cm")
     assert ps.cell_key({**base, "gripper_levels": [0.0, 0.2, 1.0]}).endswith("|len=300|grip=0,0.2,1")
 
 
@@ -119,3 +121,11 @@ def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_polic
     assert len(leads) >= 3 and set(leads) == {0.5}  # the reset frame and one per step
     assert ps.main([*argv, "--oracle-object-lead-s", "-1", "--fresh"]) == 2
     assert "--oracle-object-lead-s" in capsys.readouterr().err
+    # Scaled by the hand's distance: at 1000 cm full distance the cup (tens of cm away) gets a small lead.
+    leads.clear()
+    assert ps.main([*argv, "--oracle-object-lead-s", "0.5", "--oracle-lead-full-distance-cm", "1000"]) == 0
+    scaled = json.loads(out.read_text())["results"][-1]
+    assert scaled["oracle_lead_full_distance_cm"] == 1000 and scaled["key"].endswith("|oracle_lead=0.5s@1000cm")
+    assert leads and all(0.0 < lead < 0.05 for lead in leads)
+    assert ps.main([*argv, "--oracle-lead-full-distance-cm", "10", "--fresh"]) == 2
+    assert "--oracle-object-lead-s > 0" in capsys.readouterr().err

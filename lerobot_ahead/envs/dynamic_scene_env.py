@@ -123,8 +123,11 @@ class DynamicSceneEnv(gym.Env):
         self.success_tracker: Any = None
         self.episode_params: Any = None
         # Privileged diagnostic, off (0) for every evaluated config: render the target object where its
-        # motion law puts it this many seconds ahead (benchmarks/policy_success.py --oracle-object-lead-s).
+        # motion law puts it this many seconds ahead (benchmarks/policy_success.py --oracle-object-lead-s);
+        # with a full distance > 0 the lead shrinks with the hand's horizontal distance to the object
+        # (--oracle-lead-full-distance-cm): the full lead at that distance or further, none at contact.
         self.oracle_object_lead_s = 0.0
+        self.oracle_lead_full_distance_m = 0.0
 
     # ----------------------------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -227,8 +230,18 @@ class DynamicSceneEnv(gym.Env):
             self._update_ground_truth_flow()
         self._renderer.update_scene(self.data, camera=CAMERA_NAME)
         if self.oracle_object_lead_s > 0.0:
-            self._shift_target_in_scene(self.oracle_object_lead_s)
+            self._shift_target_in_scene(self._oracle_lead_now())
         return self._renderer.render().copy()
+
+    def _oracle_lead_now(self) -> float:
+        """The oracle's lead this frame: fixed, or scaled by the hand's horizontal distance to the object
+        (``oracle_lead_full_distance_m``), so that the object is shown where it will be about when the hand
+        gets there and where it is once the hand is on it (a horizon chosen per step)."""
+        if self.oracle_lead_full_distance_m <= 0.0:
+            return self.oracle_object_lead_s
+        hand = self.data.site_xpos[self._tcp_site][:2]
+        distance = float(np.linalg.norm(self.data.xpos[self.scene.target_body()][:2] - hand))
+        return self.oracle_object_lead_s * min(1.0, distance / self.oracle_lead_full_distance_m)
 
     def _shift_target_in_scene(self, lead_s: float) -> None:
         """Move the target object's rendered geoms (not its physics) to where the motion law puts it
