@@ -198,6 +198,20 @@ def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
         return np.argwhere(mask).mean(axis=0)
 
     assert np.linalg.norm(red_centroid(ahead) - red_centroid(real)) > 5  # px
+    # A lead chosen per step (--oracle-lead-full-distance-cm): the full lead at or beyond that distance of the
+    # hand from the cup, in proportion nearer.
+    env = make(DynConveyorEnvConfig, speed_cm_s=20.0)
+    env.reset(seed=7)
+    scene_env = env.unwrapped
+    scene_env.oracle_object_lead_s = 0.5
+    state = scene_env.privileged_state()
+    distance = float(np.linalg.norm(state.object_position[:2] - state.tcp_position[:2]))
+    assert scene_env._oracle_lead_now() == 0.5  # no full distance: fixed
+    scene_env.oracle_lead_full_distance_m = distance / 2
+    assert scene_env._oracle_lead_now() == 0.5
+    scene_env.oracle_lead_full_distance_m = distance * 4
+    assert scene_env._oracle_lead_now() == pytest.approx(0.125)
+    env.close()
     static = make(DynConveyorEnvConfig, speed_cm_s=0.0)
     static.reset(seed=7)
     plain = static.unwrapped._render_frame()
