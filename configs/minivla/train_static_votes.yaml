@@ -16,7 +16,8 @@
 # what the shipped checkpoints/minivla_static was fine-tuned from (configs/minivla/finetune_static_supports.yaml):
 # static success conveyor 56%, beam 46%, pole push 96%, rolling ball 92% (100 episodes each; docs/minivla.md).
 # On the scenes with supports and --policy.camera_height_loss_weight=5.0 (74 min on 2026-12-21's slower VM):
-# 89 / 84 / 80 / 65% (docs/minivla.md, "From scratch on the scenes with supports"; not shipped). Resume an interrupted run with
+# 89 / 84 / 80 / 65% (docs/minivla.md, "From scratch on the scenes with supports"; not shipped); as it is here
+# (height weight 1.0; 93 min on 2026-12-21): 91 / 80 / 88 / 63% (not shipped either). Resume an interrupted run with
 #   lerobot-train --config_path=outputs/train/minivla_static_votes/checkpoints/last/pretrained_model/train_config.json --resume=true
 dataset:
   repo_id: local/static_votes_4scenes_rel
