@@ -195,7 +195,8 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "video_dir": str(args.video_dir),
                     }
                     cells.append(cell)
-    return cells
+    # A lead of 0 with several full distances is one cell (the distance scales nothing): keep it once.
+    return list({cell_key(cell): cell for cell in cells}.values())
 
 
 # -------------------------------------------------------------------------------------------- worker

@@ -127,5 +127,13 @@ def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_polic
     scaled = json.loads(out.read_text())["results"][-1]
     assert scaled["oracle_lead_full_distance_cm"] == 1000 and scaled["key"].endswith("|oracle_lead=0.5s@1000cm")
     assert leads and all(0.0 < lead < 0.05 for lead in leads)
+    mixed = ps.build_cells(
+        ps.parse_args([*argv, "--oracle-object-lead-s", "0", "0.5", "--oracle-lead-full-distance-cm", "10", "20"])
+    )
+    assert sorted(ps.cell_key(c).split("|")[-1] for c in mixed) == [
+        "len=3",
+        "oracle_lead=0.5s@10cm",
+        "oracle_lead=0.5s@20cm",
+    ]
     assert ps.main([*argv, "--oracle-lead-full-distance-cm", "10", "--fresh"]) == 2
     assert "--oracle-object-lead-s > 0" in capsys.readouterr().err
