@@ -1,0 +1,23 @@
+"""benchmarks/expert_action_digest.py: per-seed digests of the expert's episodes (actions and frames)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import expert_action_digest as digest
+
+
+def test_a_seed_digests_the_same_twice_and_another_seed_differently():
+    first, second, same_again = digest.digest_episodes("dyn_rolling_ball", 0.0, [0, 1, 0])
+    assert first == same_again
+    assert first["is_success"] and first["steps"] > 0
+    assert first["md5"] != second["md5"]
+    assert first["first_frame_md5"] != second["first_frame_md5"]
+    # the first frame is copied at reset, not read back from the renderer's reused buffer at the end
+    assert first["first_frame_md5"] != first["last_frame_md5"]
+
+
+def test_the_commit_names_this_checkout():
+    commit = digest.code_commit()
+    assert commit == "" or len(commit) == 40
