@@ -1,4 +1,5 @@
-# The shipped minivla fine-tuned on the scenes whose supports show their height (2026-12-21: the conveyor's
+# The minivla shipped 2026-12-21 to 2026-12-22 (then replaced by finetune_static_full.yaml: the same start on
+# all 1400 episodes), fine-tuned on the scenes whose supports show their height (2026-12-21: the conveyor's
 # housing and the beam's posts, docs/minivla.md "Supports that show their height"). Data (53 min here):
 #   STATIC_VLA_BUILD=0 STATIC_VLA_SCENES="dyn_conveyor dyn_beam" bash scripts/make_static_vla_votes_data.sh 150 100
 #   STATIC_VLA_BUILD=0 STATIC_VLA_SCENES="dyn_pole_push dyn_rolling_ball" bash scripts/make_static_vla_votes_data.sh 60 40

@@ -3,8 +3,8 @@
 # Data: bash scripts/make_static_vla_data.sh   (4 scenes x 200 episodes, merged, then
 #       observation.privileged.object_position exposed for the auxiliary localization loss)
 # Run:  lerobot-train --config_path=configs/minivla/train_static.yaml
-# Budget: about an hour on a 2-core CPU. The shipped checkpoints/minivla_static is checkpoints/001600 of this
-# run (50 min at 1.9 s/step here; the run was stopped there): LeRobot rescales the cosine schedule to
+# Budget: about an hour on a 2-core CPU. The checkpoints/minivla_static shipped until 2026-12-18 was
+# checkpoints/001600 of this run (50 min at 1.9 s/step here; the run was stopped there): LeRobot rescales the cosine schedule to
 # --steps, so --steps=1600 would NOT reproduce it; run the config as is and take checkpoint 001600.
 dataset:
   repo_id: local/static_expert_4scenes_aux

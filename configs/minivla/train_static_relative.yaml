@@ -1,5 +1,5 @@
 # The relative-action recipe for the embedded VLA `minivla` (static-scene expert demonstrations only, paper
-# Section 3). Not the shipped checkpoint's recipe (that is train_static.yaml): measured 2026-12-17 it replays
+# Section 3). Not the recipe shipped then (that was train_static.yaml): measured 2026-12-17 it replays
 # the expert far more closely but grasps less often in closed loop (docs/minivla.md, "relative actions").
 # Data: bash scripts/make_static_vla_data.sh   (4 scenes x 200 episodes, merged; then
 #       observation.privileged.object_position exposed for the auxiliary localization loss and the

@@ -13,7 +13,7 @@
 # Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
 # Run:  lerobot-train --config_path=configs/minivla/train_static_votes.yaml
 # Checkpoint 002400 of this run on the scenes before the supports (46 min here on 2026-12-18, ~1.1 s/step) is
-# what the shipped checkpoints/minivla_static was fine-tuned from (configs/minivla/finetune_static_supports.yaml):
+# what the shipped checkpoints/minivla_static was fine-tuned from (configs/minivla/finetune_static_full.yaml):
 # static success conveyor 56%, beam 46%, pole push 96%, rolling ball 92% (100 episodes each; docs/minivla.md).
 # On the scenes with supports and --policy.camera_height_loss_weight=5.0 (74 min on 2026-12-21's slower VM):
 # 89 / 84 / 80 / 65% (docs/minivla.md, "From scratch on the scenes with supports"; not shipped); as it is here
