@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import os
 import platform
 import time
 from collections.abc import Callable
@@ -93,7 +92,6 @@ def main() -> None:
     args = parser.parse_args()
     if min(args.rounds, args.calls, args.weights) < 1:
         parser.error(f"--rounds {args.rounds}, --calls {args.calls} and --weights {args.weights} must all be >= 1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     difference = check_same_result()
     if difference > 1e-3:
         raise SystemExit(f"torch and numpy disagree by {difference:.2e}: the variants do not compute the same thing")

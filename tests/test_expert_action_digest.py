@@ -1,5 +1,6 @@
 """benchmarks/expert_action_digest.py: per-seed digests of the expert's episodes (actions and frames)."""
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -19,5 +20,7 @@ def test_a_seed_digests_the_same_twice_and_another_seed_differently():
 
 
 def test_the_commit_names_this_checkout():
-    commit = digest.code_commit()
-    assert commit == "" or len(commit) == 40
+    """The commit recorded is the one git reports for the checkout the package is imported from ('' outside git)."""
+    root = Path(__file__).resolve().parents[1]
+    expected = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=False)
+    assert digest.code_commit() == expected.stdout.strip()

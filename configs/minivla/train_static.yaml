@@ -4,8 +4,8 @@
 #       observation.privileged.object_position exposed for the auxiliary localization loss)
 # Run:  lerobot-train --config_path=configs/minivla/train_static.yaml
 # Budget: about an hour on a 2-core CPU. The checkpoints/minivla_static shipped until 2026-12-18 was
-# checkpoints/001600 of this run (50 min at 1.9 s/step here; the run was stopped there): LeRobot rescales the cosine schedule to
-# --steps, so --steps=1600 would NOT reproduce it; run the config as is and take checkpoint 001600.
+# checkpoints/001600 of this run (50 min at 1.9 s/step here; the run was stopped there): LeRobot rescales the
+# cosine schedule to --steps, so --steps=1600 would NOT reproduce it; run the config as is and take 001600.
 dataset:
   repo_id: local/static_expert_4scenes_aux
   root: data/static_expert_4scenes_aux
