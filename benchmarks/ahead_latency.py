@@ -14,7 +14,9 @@ Batch 1, on this machine's CPU (``--device``). Each measured step replicates
 - saliency + encoder: ``AheadWorldModel.select`` + ``encoder`` on the selected tokens;
 - dynamics rollout: ``rollout_latents`` with ``tau_u=None``, so every step runs all ``K_max`` steps of
   ``n_samples`` chains of ``euler_steps`` Euler steps (the worst case; the policy's ``tau_u`` is set to
-  None for the whole step too, so both see the same work);
+  None for the whole step too, so both see the same work), executed by ``dynamics_runtime`` (ONNX
+  Runtime by default, whose one-time export falls in the warmup; ``--config-override
+  dynamics_runtime=torch`` times eager torch);
 - decoder + alignment + splice;
 - VLA decode: the frozen action decoder on the spliced grid.
 
@@ -260,7 +262,8 @@ def print_table(results: dict) -> None:
     print(
         f"\nAHEAD step latency, batch 1, {results['steps']} steps after {results['warmup']} warmup; "
         f"{m['device']} ({m['cpu_count']} cores, torch {m['torch']}, {m['torch_threads']} threads); "
-        f"S={s['n_samples']}, {s['euler_steps']} Euler, K_max={s['k_max']} (forced), |S| mean {s['selected_mean']:.1f}"
+        f"S={s['n_samples']}, {s['euler_steps']} Euler, K_max={s['k_max']} (forced), rollout in {s['dynamics_runtime']}, "
+        f"|S| mean {s['selected_mean']:.1f}"
     )
     labels = {k: v.format(S=s["n_samples"], E=s["euler_steps"], K=s["k_max"]) for k, v in LABELS.items()}
     width = max(len(v) for v in labels.values())
@@ -338,6 +341,7 @@ def main(argv: list[str] | None = None) -> dict:
             "n_samples": cfg.n_samples,
             "euler_steps": cfg.euler_steps,
             "k_max": cfg.k_max,
+            "dynamics_runtime": cfg.dynamics_runtime,
             "horizon_mean": float(np.mean(raw["horizon"])),
             "tau_u_checkpoint": tau_u,
             "tau_flow": cfg.tau_flow,

@@ -8,6 +8,14 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+@pytest.fixture(autouse=True, scope="session")
+def onnx_rollout_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The exported ONNX rollout steps of the whole run in one temporary folder (not the user's cache)."""
+    path = tmp_path_factory.mktemp("ahead_onnx")
+    os.environ["LEROBOT_AHEAD_ONNX_CACHE"] = str(path)
+    return path
+
+
 def save_tiny_act_policy(path: Path) -> None:
     """A small untrained ACT (no pretrained backbone download) for dyn_conveyor, saved with its processors."""
     from lerobot.configs import FeatureType

@@ -9,9 +9,9 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_ahead.backbones import BackboneError
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
-from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
+from lerobot_ahead.policies.ahead.configuration_ahead import DYNAMICS_RUNTIMES, AheadConfig
 from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, splice
-from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, kinematic_velocity
+from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, RolloutStep, kinematic_velocity
 from lerobot_ahead.policies.ahead.halting import halting_horizon, sample_variance
 from lerobot_ahead.policies.ahead.modeling_ahead import AheadInputError, AheadPolicy
 from lerobot_ahead.policies.ahead.motion_buffer import MotionBufferError
@@ -242,6 +242,7 @@ def test_realized_horizon_follows_the_halting_rule(backbone_path):
 
 def test_execution_modes_query_when_they_should(backbone_path, monkeypatch):
     for mode, expected_queries in (("retarget", 10), ("chunked_replan", 2), ("open_loop", 1)):
+        torch.manual_seed(0)  # the same world model: its ONNX rollout step is exported once
         policy = AheadPolicy(ahead_config(backbone_path, execution_mode=mode, n_action_steps=8))
         calls = []
         original = policy.predict_action_chunk
@@ -251,6 +252,31 @@ def test_execution_modes_query_when_they_should(backbone_path, monkeypatch):
             assert policy.select_action(observation()).shape == (2, 5)
         assert len(calls) == expected_queries, mode
         assert policy._motion.frames_seen == 10  # every frame reaches the motion buffer
+
+
+@torch.no_grad()
+def test_rollout_runtimes_agree_and_training_runs_torch(policy):
+    """dynamics_runtime: ONNX Runtime and torch give the same rollout, halting included, from the same seed."""
+    model = policy.model
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn(3, model.config.latent_dim, generator=g)
+    velocity, acceleration = 20 * torch.randn(3, 11, 2, generator=g), torch.randn(3, 11, 2, generator=g)
+    selection = select_tokens(torch.rand(3, 196, generator=g), torch.rand(3, 196, generator=g) > 0.95, 11)
+    model.config.dynamics_runtime = "torch"
+    _, u, _ = model.rollout_latents(z, velocity, acceleration, selection, 10, None, torch.Generator().manual_seed(1))
+    tau_u = float(u.median())  # halting at the median uncertainty: the horizons differ per sample
+    results = {}
+    for runtime in DYNAMICS_RUNTIMES:
+        model.config.dynamics_runtime = runtime
+        seed = torch.Generator().manual_seed(1)
+        results[runtime] = model.rollout_latents(z, velocity, acceleration, selection, 10, tau_u, seed)
+    model.config.dynamics_runtime = "onnxruntime"
+    (means, u, horizon), (means_t, u_t, horizon_t) = results["onnxruntime"], results["torch"]
+    assert torch.equal(horizon, horizon_t) and horizon.unique().numel() > 1
+    assert torch.allclose(means, means_t, atol=1e-4) and torch.allclose(u, u_t, rtol=1e-3, atol=1e-6)
+    assert not isinstance(model.rollout_step(), RolloutStep)
+    with torch.enable_grad():
+        assert isinstance(model.rollout_step(), RolloutStep)  # training never leaves torch
 
 
 def test_non_finite_prediction_falls_back_to_the_vla_action(policy, monkeypatch):
@@ -317,6 +343,8 @@ def test_bad_backbone_path_is_a_clear_error(tmp_path):
 def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="execution_mode"):
         AheadConfig(execution_mode="sometimes")
+    with pytest.raises(ValueError, match="dynamics_runtime"):
+        AheadConfig(dynamics_runtime="tensorrt")
     with pytest.raises(ValueError, match="n_samples"):
         AheadConfig(n_samples=1)
     assert AheadConfig(execution_mode="open_loop").n_action_steps == 8

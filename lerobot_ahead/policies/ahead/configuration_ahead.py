@@ -22,6 +22,7 @@ STAGES = ("world_model", "alignment")
 EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
 ALIGNMENT_TARGETS = ("current_state", "future_aim")
 PREDICTORS = ("world_model", "kinematic_warp")
+DYNAMICS_RUNTIMES = ("onnxruntime", "torch")
 
 
 @PreTrainedConfig.register_subclass("ahead")
@@ -51,6 +52,8 @@ class AheadConfig(PreTrainedConfig):
     dynamics_hidden / dynamics_blocks / motion_condition_dim: flow-matching network size.
     euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
+    dynamics_runtime: ``onnxruntime`` (the default) or ``torch``: what executes the inference rollout on CPU
+        (onnx_runtime.py; about 4x faster here, equal to float32 rounding). Training and CUDA always run torch.
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
     predictor: ``world_model`` (the default, the paper's method) or ``kinematic_warp``, a diagnostic with nothing
         learned: the frozen decoder is given the whole current grid with every token forward-splatted by its
@@ -147,6 +150,7 @@ class AheadConfig(PreTrainedConfig):
     k_max: int = 10
     k_train: int = 8
     velocity_noise: float = 0.05
+    dynamics_runtime: str = "onnxruntime"
 
     # Halting (Section 4.3, Eq. variance)
     tau_u: float | None = None
@@ -182,6 +186,7 @@ class AheadConfig(PreTrainedConfig):
             "alignment_target": ALIGNMENT_TARGETS,
             "predictor": PREDICTORS,
             "execution_mode": EXECUTION_MODES,
+            "dynamics_runtime": DYNAMICS_RUNTIMES,
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:

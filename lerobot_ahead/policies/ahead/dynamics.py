@@ -111,8 +111,8 @@ class FlowMatchingDynamics(nn.Module):
         self,
         x: Tensor,
         tau: Tensor,
-        previous: Tensor,
-        condition: Tensor,
+        previous: Tensor | None,
+        condition: Tensor | None,
         context: Tensor | None = None,
         time: Tensor | None = None,
     ) -> Tensor:
@@ -142,13 +142,21 @@ class FlowMatchingDynamics(nn.Module):
         ``times``: :meth:`euler_times` for these ``steps``, when the caller already has it.
         """
         x = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
+        times = self.euler_times(steps, x) if times is None else times  # (steps, hidden), shared by the batch
+        return self.integrate(x, self.context(previous, condition), times)
+
+    def integrate(self, noise: Tensor, context: Tensor, times: Tensor) -> Tensor:
+        """Euler steps ``x <- x + u_theta(x, tau_i) / steps`` from ``noise`` at ``tau = 0`` to ``tau = 1``.
+
+        ``context``: :meth:`context` of the batch; ``times (steps, hidden)``: :meth:`euler_times`, whose
+        length is the number of Euler steps.
+        """
+        x, steps = noise, times.shape[0]
         h = 1.0 / steps
         taus = torch.arange(steps, device=x.device, dtype=x.dtype) * h
-        times = self.euler_times(steps, x) if times is None else times  # (steps, hidden), shared by the batch
-        context = self.context(previous, condition)
         for step in range(steps):
             tau = taus[step].expand(x.shape[0])
-            x = x + h * self.velocity(x, tau, previous, condition, context=context, time=times[step])
+            x = x + h * self.velocity(x, tau, None, None, context=context, time=times[step])
         return x
 
     def loss(self, target: Tensor, previous: Tensor, condition: Tensor) -> tuple[Tensor, Tensor]:
@@ -159,3 +167,24 @@ class FlowMatchingDynamics(nn.Module):
         predicted = self.velocity(x_tau, tau, previous, condition)
         loss = (predicted - (target - noise)).pow(2).mean(-1)
         return loss, x_tau + (1 - tau[:, None]) * predicted
+
+
+class RolloutStep(nn.Module):
+    """One autoregressive rollout step, noise given: motion condition -> context -> Euler integration.
+
+    ``forward(noise, previous, motion, index, keep, times)``: ``noise, previous (B, d_z)``, ``motion
+    (B, S, 4)`` scaled ``[V_k; A]`` of the selected tokens, ``index (B, S)`` long, ``keep (B, S)`` bool,
+    ``times`` :meth:`FlowMatchingDynamics.euler_times` -> the next latent ``(B, d_z)``. The noise is an
+    input so that the torch and the ONNX Runtime executions of this module (onnx_runtime.py) draw the
+    same random stream from the caller's generator.
+    """
+
+    def __init__(self, dynamics: FlowMatchingDynamics) -> None:
+        super().__init__()
+        self.dynamics = dynamics
+
+    def forward(
+        self, noise: Tensor, previous: Tensor, motion: Tensor, index: Tensor, keep: Tensor, times: Tensor
+    ) -> Tensor:
+        condition = self.dynamics.motion(motion, index, keep)
+        return self.dynamics.integrate(noise, self.dynamics.context(previous, condition), times)

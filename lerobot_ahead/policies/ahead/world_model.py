@@ -31,6 +31,7 @@ target at one call per step, which is what makes CPU training feasible (our choi
 Frames past the episode end (``*_is_pad``) are masked out of every term.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -40,9 +41,15 @@ from torch import Tensor, nn
 from lerobot_ahead.backbones.interface import InstructionEmbedding
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, TokenDecoder, splice
-from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, kinematic_velocity, velocity_noise
+from lerobot_ahead.policies.ahead.dynamics import (
+    FlowMatchingDynamics,
+    RolloutStep,
+    kinematic_velocity,
+    velocity_noise,
+)
 from lerobot_ahead.policies.ahead.encoder import SelectedTokenEncoder
 from lerobot_ahead.policies.ahead.halting import sample_variance
+from lerobot_ahead.policies.ahead.onnx_runtime import onnx_rollout_step
 from lerobot_ahead.policies.ahead.saliency import (
     LanguageMotionSaliency,
     SaliencyOutput,
@@ -148,6 +155,17 @@ class AheadWorldModel(nn.Module):
         return current + decoded - self.decoder(z_now, current, index)
 
     # ----- inference -----
+    def rollout_step(self) -> Callable[..., Tensor]:
+        """One rollout step (dynamics.RolloutStep): ONNX Runtime on CPU without gradients, else torch.
+
+        ``config.dynamics_runtime`` picks; both draw the same noise and agree to float32 rounding
+        (onnx_runtime.py).
+        """
+        on_cpu = next(self.dynamics.parameters()).device.type == "cpu"
+        if self.config.dynamics_runtime == "onnxruntime" and on_cpu and not torch.is_grad_enabled():
+            return onnx_rollout_step(self.dynamics, self.config.euler_steps)
+        return RolloutStep(self.dynamics)
+
     def rollout_latents(
         self,
         z: Tensor,
@@ -172,10 +190,11 @@ class AheadWorldModel(nn.Module):
         halted = torch.zeros(b, dtype=torch.bool, device=z.device)
         means, uncertainty = [], []
         times = self.dynamics.euler_times(cfg.euler_steps, z)  # the same at every rollout step
+        step = self.rollout_step()
         for k in range(1, k_max + 1):
             v_k = velocity_noise(kinematic_velocity(v0, acc, k, cfg.dt), cfg.velocity_noise, generator)
-            condition = self.dynamics.motion(self.motion_features(v_k, acc), index, keep)
-            chains = self.dynamics.sample(chains, condition, cfg.euler_steps, generator, times=times)
+            noise = torch.randn(chains.shape, generator=generator, device=chains.device, dtype=chains.dtype)
+            chains = step(noise, chains, self.motion_features(v_k, acc), index, keep, times).to(z.device)
             samples = chains.view(b, s, -1)
             means.append(samples.mean(1))
             uncertainty.append(sample_variance(samples))
