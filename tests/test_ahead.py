@@ -279,6 +279,21 @@ def test_rollout_runtimes_agree_and_training_runs_torch(policy):
         assert isinstance(model.rollout_step(), RolloutStep)  # training never leaves torch
 
 
+def test_eval_readies_the_rollout_before_the_first_action(backbone_path, monkeypatch):
+    """eval() exports the ONNX rollout step, so a real-time loop's first action does not wait for it."""
+    from lerobot_ahead.policies.ahead import onnx_runtime
+
+    torch.manual_seed(7)  # weights no other test exported
+    fresh = AheadPolicy(ahead_config(backbone_path)).eval()
+
+    def no_export(*_):
+        raise AssertionError("exported on the first action, not at eval()")
+
+    monkeypatch.setattr(onnx_runtime, "export_rollout_step", no_export)
+    fresh.reset()
+    assert torch.isfinite(fresh.select_action(observation())).all()
+
+
 def test_non_finite_prediction_falls_back_to_the_vla_action(policy, monkeypatch):
     policy.reset()
     obs = observation(seed=3)

@@ -112,6 +112,18 @@ class AheadPolicy(PreTrainedPolicy):
         self.backbone._apply(fn, *args, **kwargs)
         return self
 
+    def train(self, mode: bool = True) -> "AheadPolicy":
+        """``eval()`` also readies the inference rollout (its ONNX export, onnx_runtime.py).
+
+        LeRobot's ``from_pretrained`` and ``lerobot-eval`` call ``eval()`` before the first episode, so
+        the export (a few seconds, once per set of weights) never stalls a real-time control loop.
+        """
+        super().train(mode)
+        if not mode and self.config.predictor == "world_model":
+            with torch.no_grad():
+                self.model.rollout_step()
+        return self
+
     def set_stage(self, stage: str) -> None:
         """World-model stage trains everything but the alignment layer; alignment stage only that layer."""
         self.config.stage = stage
