@@ -262,8 +262,8 @@ def print_table(results: dict) -> None:
     print(
         f"\nAHEAD step latency, batch 1, {results['steps']} steps after {results['warmup']} warmup; "
         f"{m['device']} ({m['cpu_count']} cores, torch {m['torch']}, {m['torch_threads']} threads); "
-        f"S={s['n_samples']}, {s['euler_steps']} Euler, K_max={s['k_max']} (forced), rollout in {s['dynamics_runtime']}, "
-        f"|S| mean {s['selected_mean']:.1f}"
+        f"S={s['n_samples']}, {s['euler_steps']} Euler, K_max={s['k_max']} (forced), "
+        f"rollout in {s['dynamics_runtime']}, |S| mean {s['selected_mean']:.1f}"
     )
     labels = {k: v.format(S=s["n_samples"], E=s["euler_steps"], K=s["k_max"]) for k, v in LABELS.items()}
     width = max(len(v) for v in labels.values())

@@ -95,3 +95,19 @@ def test_missing_onnxruntime_names_the_fix(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", without_onnxruntime)
     with pytest.raises(ImportError, match="dynamics_runtime=torch"):
         onnx_runtime.OnnxRolloutStep(b"")
+
+
+def test_the_cache_keeps_the_most_recently_used_exports(tmp_path):
+    import os
+
+    for age, name in enumerate(("old", "middle", "new")):
+        path = tmp_path / f"rollout_step_{name}.onnx"
+        path.write_bytes(b"x")
+        os.utime(path, (1000 + age, 1000 + age))
+    (tmp_path / "unrelated.txt").write_text("kept")
+    onnx_runtime.prune_cache(tmp_path, keep=2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "rollout_step_middle.onnx",
+        "rollout_step_new.onnx",
+        "unrelated.txt",
+    ]

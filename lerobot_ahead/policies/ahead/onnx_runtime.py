@@ -16,7 +16,9 @@ in memory per module (keyed by the parameters' storage and version counters, so 
 ``load_state_dict`` re-exports) and on disk under ``$LEROBOT_AHEAD_ONNX_CACHE`` (default
 ``$HF_LEROBOT_HOME/ahead_onnx``), named by the sha256 of the weights and the export's shapes, so a
 checkpoint is exported once per machine. Files are written to a temporary name and renamed, so
-parallel eval workers never read half a file; an unreadable cache file is exported again.
+parallel eval workers never read half a file; an unreadable cache file is exported again; the cache
+keeps the ``CACHE_MAX_FILES`` most recently used exports (training with periodic evaluation makes one
+per evaluation).
 
 The noise is drawn by the caller in torch (from its generator), so both runtimes see the same random
 stream; outputs agree with torch's to float32 rounding (tested). Used only for inference on CPU
@@ -39,6 +41,7 @@ from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, RolloutS
 
 INPUT_NAMES = ("noise", "previous", "motion", "index", "keep", "times")
 EXPORT_FORMAT = 1  # bump when RolloutStep's inputs or the export's settings change
+CACHE_MAX_FILES = 32
 
 _RUNNERS: "weakref.WeakKeyDictionary[FlowMatchingDynamics, tuple[tuple, OnnxRolloutStep]]" = weakref.WeakKeyDictionary()
 
@@ -130,7 +133,9 @@ def _load_or_export(dynamics: FlowMatchingDynamics, euler_steps: int) -> OnnxRol
     path = cache / f"rollout_step_{weights_fingerprint(dynamics, euler_steps)}.onnx"
     if path.is_file():
         try:
-            return OnnxRolloutStep(path.read_bytes())
+            runner = OnnxRolloutStep(path.read_bytes())
+            os.utime(path)  # most recently used: kept by the pruning below
+            return runner
         except Exception as error:  # a truncated or foreign file: export again and replace it
             logging.warning("AHEAD: cached ONNX rollout step %s unreadable (%s); exporting it again", path, error)
     logging.info("AHEAD: exporting the dynamics rollout step to ONNX (once per set of weights)")
@@ -141,9 +146,17 @@ def _load_or_export(dynamics: FlowMatchingDynamics, euler_steps: int) -> OnnxRol
         with tempfile.NamedTemporaryFile(dir=cache, prefix=".rollout_step_", suffix=".tmp", delete=False) as handle:
             handle.write(model)
         os.replace(handle.name, path)
+        prune_cache(cache)
     except OSError as error:  # a read-only cache only costs the next process the export
         logging.warning("AHEAD: could not keep the ONNX rollout step in %s (%s)", cache, error)
     return runner
+
+
+def prune_cache(cache: Path, keep: int = CACHE_MAX_FILES) -> None:
+    """Delete all but the ``keep`` most recently used exports in ``cache``."""
+    files = sorted(cache.glob("rollout_step_*.onnx"), key=lambda f: f.stat().st_mtime, reverse=True)
+    for stale in files[keep:]:
+        stale.unlink(missing_ok=True)
 
 
 def onnx_rollout_step(dynamics: FlowMatchingDynamics, euler_steps: int) -> OnnxRolloutStep:
