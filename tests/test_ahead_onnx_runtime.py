@@ -111,3 +111,17 @@ def test_the_cache_keeps_the_most_recently_used_exports(tmp_path):
         "rollout_step_new.onnx",
         "unrelated.txt",
     ]
+
+
+@torch.no_grad()
+def test_a_cache_that_cannot_be_written_only_costs_the_next_export(tmp_path, monkeypatch, caplog):
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a folder")
+    monkeypatch.setenv("LEROBOT_AHEAD_ONNX_CACHE", str(blocked / "ahead_onnx"))
+    dynamics = small_dynamics(seed=6)
+    with caplog.at_level(logging.WARNING):
+        runner = onnx_runtime.onnx_rollout_step(dynamics, STEPS)
+    assert "could not keep" in caplog.text
+    times = dynamics.euler_times(STEPS, torch.zeros(1))
+    inputs = step_inputs(5, 4)
+    assert torch.allclose(runner(*inputs, times), RolloutStep(dynamics)(*inputs, times), atol=1e-5, rtol=1e-5)

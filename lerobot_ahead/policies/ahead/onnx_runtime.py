@@ -25,6 +25,7 @@ stream; outputs agree with torch's to float32 rounding (tested). Used only for i
 without gradients (``AheadConfig.dynamics_runtime``); training and CUDA run torch.
 """
 
+import contextlib
 import hashlib
 import logging
 import os
@@ -129,26 +130,35 @@ class OnnxRolloutStep:
 
 
 def _load_or_export(dynamics: FlowMatchingDynamics, euler_steps: int) -> OnnxRolloutStep:
+    _import_onnxruntime()  # a missing package is its own clear error, before any export
     cache = onnx_cache_dir()
     path = cache / f"rollout_step_{weights_fingerprint(dynamics, euler_steps)}.onnx"
     if path.is_file():
         try:
             runner = OnnxRolloutStep(path.read_bytes())
-            os.utime(path)  # most recently used: kept by the pruning below
-            return runner
         except Exception as error:  # a truncated or foreign file: export again and replace it
             logging.warning("AHEAD: cached ONNX rollout step %s unreadable (%s); exporting it again", path, error)
+        else:
+            with contextlib.suppress(OSError):  # most recently used: kept by prune_cache
+                os.utime(path)
+            return runner
     logging.info("AHEAD: exporting the dynamics rollout step to ONNX (once per set of weights)")
     model = export_rollout_step(dynamics, euler_steps)
     runner = OnnxRolloutStep(model)
+    partial: str | None = None
     try:
         cache.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=cache, prefix=".rollout_step_", suffix=".tmp", delete=False) as handle:
+            partial = handle.name
             handle.write(model)
-        os.replace(handle.name, path)
+        os.replace(partial, path)
+        partial = None
         prune_cache(cache)
-    except OSError as error:  # a read-only cache only costs the next process the export
+    except OSError as error:  # a read-only or full cache only costs the next process the export
         logging.warning("AHEAD: could not keep the ONNX rollout step in %s (%s)", cache, error)
+        if partial is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(partial)
     return runner
 
 
