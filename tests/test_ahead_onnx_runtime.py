@@ -30,17 +30,22 @@ def step_inputs(chains: int, selected: int, seed: int = 1) -> tuple[torch.Tensor
     )
 
 
+def assert_matches_torch(runner, dynamics: FlowMatchingDynamics, chains: int, selected: int) -> None:
+    """``runner`` gives what the torch ``RolloutStep`` of ``dynamics`` gives, to float32 rounding."""
+    times = dynamics.euler_times(STEPS, torch.zeros(1))
+    inputs = step_inputs(chains, selected)
+    expected = RolloutStep(dynamics)(*inputs, times)
+    got = runner(*inputs, times)
+    assert got.shape == (chains, LATENT)
+    assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5), (chains, selected)
+
+
 @torch.no_grad()
 def test_onnx_step_equals_torch_at_any_batch_and_selection_size():
     dynamics = small_dynamics()
-    times = dynamics.euler_times(STEPS, torch.zeros(1))
     runner = onnx_runtime.onnx_rollout_step(dynamics, STEPS)
     for chains, selected in ((5, 7), (10, 1), (1, 30), (15, 64)):
-        inputs = step_inputs(chains, selected)
-        expected = RolloutStep(dynamics)(*inputs, times)
-        got = runner(*inputs, times)
-        assert got.shape == (chains, LATENT)
-        assert torch.allclose(got, expected, atol=1e-5, rtol=1e-5), (chains, selected)
+        assert_matches_torch(runner, dynamics, chains, selected)
 
 
 @torch.no_grad()
@@ -65,7 +70,7 @@ def test_exported_step_is_reused_from_disk_and_reexported_when_weights_change(mo
     dynamics.load_state_dict(other.state_dict())  # in place: the version counters change
     updated = onnx_runtime.onnx_rollout_step(dynamics, STEPS)
     assert updated is not first
-    assert torch.allclose(updated(*inputs, times), RolloutStep(other)(*inputs, times), atol=1e-5, rtol=1e-5)
+    assert_matches_torch(updated, other, 5, 9)
 
 
 @torch.no_grad()
@@ -76,9 +81,7 @@ def test_an_unreadable_cache_file_is_exported_again(onnx_rollout_cache, caplog):
     with caplog.at_level(logging.WARNING):
         runner = onnx_runtime.onnx_rollout_step(dynamics, STEPS)
     assert "unreadable" in caplog.text
-    times = dynamics.euler_times(STEPS, torch.zeros(1))
-    inputs = step_inputs(5, 3)
-    assert torch.allclose(runner(*inputs, times), RolloutStep(dynamics)(*inputs, times), atol=1e-5, rtol=1e-5)
+    assert_matches_torch(runner, dynamics, 5, 3)
     assert path.stat().st_size > 1000  # replaced by the real export
 
 
@@ -122,6 +125,4 @@ def test_a_cache_that_cannot_be_written_only_costs_the_next_export(tmp_path, mon
     with caplog.at_level(logging.WARNING):
         runner = onnx_runtime.onnx_rollout_step(dynamics, STEPS)
     assert "could not keep" in caplog.text
-    times = dynamics.euler_times(STEPS, torch.zeros(1))
-    inputs = step_inputs(5, 4)
-    assert torch.allclose(runner(*inputs, times), RolloutStep(dynamics)(*inputs, times), atol=1e-5, rtol=1e-5)
+    assert_matches_torch(runner, dynamics, 5, 4)

@@ -53,7 +53,8 @@ class AheadConfig(PreTrainedConfig):
     euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
     dynamics_runtime: ``onnxruntime`` (the default) or ``torch``: what executes the inference rollout on CPU
-        (onnx_runtime.py; about 4x faster here, equal to float32 rounding). Training and CUDA always run torch.
+        (onnx_runtime.py; the rollout 3.6x faster here, equal to float32 rounding). Training, CUDA and
+        non-float32 weights always run torch.
     tau_u: 90th percentile of the rollout uncertainty on the training set (``lerobot-ahead-calibrate``).
     predictor: ``world_model`` (the default, the paper's method) or ``kinematic_warp``, a diagnostic with nothing
         learned: the frozen decoder is given the whole current grid with every token forward-splatted by its

@@ -5,8 +5,8 @@ Why: the rollout is 50 sequential evaluations of the flow-matching network at th
 the layer norms and GELUs between them. Eager torch on a CPU pays its per-operator dispatch on every
 one of those small operators and sends batch-5 products through a general matrix kernel; ONNX Runtime
 runs the same graph with its operators fused and kernels for small products. Measured on this 2-core
-VM (2026-12-22): one rollout step (motion condition, context, 5 Euler steps) 0.8 ms against 4.2 ms in
-torch (``benchmarks/ahead_latency.py`` reports the whole rollout with both runtimes).
+VM (2026-12-22, ``benchmarks/ahead_latency.py``, docs/ahead.md): the whole rollout at the paper's defaults
+13.6 ms p50 against 49.4 ms in torch.
 
 What: :class:`~lerobot_ahead.policies.ahead.dynamics.RolloutStep` (the same torch module the torch
 runtime calls) is exported once per set of weights with ``torch.onnx.export`` (the torch.export-based
@@ -22,7 +22,8 @@ per evaluation).
 
 The noise is drawn by the caller in torch (from its generator), so both runtimes see the same random
 stream; outputs agree with torch's to float32 rounding (tested). Used only for inference on CPU
-without gradients (``AheadConfig.dynamics_runtime``); training and CUDA run torch.
+without gradients with float32 weights (``AheadConfig.dynamics_runtime``); training, CUDA and other
+dtypes run torch.
 """
 
 import contextlib

@@ -156,13 +156,14 @@ class AheadWorldModel(nn.Module):
 
     # ----- inference -----
     def rollout_step(self) -> Callable[..., Tensor]:
-        """One rollout step (dynamics.RolloutStep): ONNX Runtime on CPU without gradients, else torch.
+        """One rollout step (dynamics.RolloutStep): ONNX Runtime for float32 on CPU without gradients, else torch.
 
         ``config.dynamics_runtime`` picks; both draw the same noise and agree to float32 rounding
         (onnx_runtime.py).
         """
-        on_cpu = next(self.dynamics.parameters()).device.type == "cpu"
-        if self.config.dynamics_runtime == "onnxruntime" and on_cpu and not torch.is_grad_enabled():
+        weight = next(self.dynamics.parameters())
+        exportable = weight.device.type == "cpu" and weight.dtype == torch.float32 and not torch.is_grad_enabled()
+        if self.config.dynamics_runtime == "onnxruntime" and exportable:
             return onnx_rollout_step(self.dynamics, self.config.euler_steps)
         return RolloutStep(self.dynamics)
 
