@@ -55,6 +55,29 @@ def test_flow_matching_time_convention_noise_at_zero_data_at_one():
     assert torch.allclose(estimate, target, atol=1e-5)
 
 
+def test_flow_from_the_previous_latent_starts_there_and_regresses_the_change():
+    """``flow_source=previous_latent``: x_0 = z_prev + sigma eps, so a field that is zero gives persistence."""
+    torch.manual_seed(0)
+    dyn = FlowMatchingDynamics(
+        latent_dim=8, grid=(14, 14), hidden=16, blocks=1, condition_dim=8, source="previous_latent", source_noise=0.0
+    )
+    previous, target = torch.randn(3, 8), torch.randn(3, 8)
+    dyn.velocity = lambda x, tau, previous, condition, **_: torch.zeros_like(x)  # type: ignore[method-assign]
+    assert torch.equal(dyn.sample(previous, torch.zeros(3, 8), steps=5), previous)
+    # the regressed velocity is the change x_1 - x_0 = target - previous: a zero field's loss is its square
+    loss, _ = dyn.loss(target, previous, torch.zeros(3, 8))
+    assert torch.allclose(loss, (target - previous).pow(2).mean(-1), atol=1e-6)
+    # ... and the exact field of the straight path lands on the target from the previous latent
+    dyn.velocity = lambda x, tau, previous, condition, **_: (target - x) / (1 - tau[:, None])  # type: ignore[method-assign]
+    assert torch.allclose(dyn.sample(previous, torch.zeros(3, 8), steps=5), target, atol=1e-5)
+    # with source noise the start is spread around the previous latent, not around 0
+    noisy = FlowMatchingDynamics(8, (14, 14), 16, 1, 8, source="previous_latent", source_noise=0.1)
+    start = noisy.start(previous, torch.randn(3, 8))
+    assert 0 < (start - previous).abs().max() < 0.6
+    with pytest.raises(ValueError, match="flow source 'data' is not known"):
+        FlowMatchingDynamics(8, (14, 14), source="data")
+
+
 def test_kinematic_update_is_constant_acceleration():
     v0, a = torch.tensor([[10.0, -5.0]]), torch.tensor([[30.0, 60.0]])
     assert torch.allclose(kinematic_velocity(v0, a, 3, 1 / 30), torch.tensor([[13.0, 1.0]]))
@@ -514,3 +537,53 @@ def test_future_aim_alignment_target_is_the_aim_at_t_plus_k_relative_to_now(tmp_
     assert torch.isfinite(loss) and policy.model.alignment.net[0].weight.grad is not None
     with pytest.raises(ValueError, match="alignment_target='tomorrow'"):
         ahead_config(str(tmp_path), alignment_target="tomorrow")
+
+
+def test_previous_latent_source_rolls_out_persistence_when_the_field_is_zero_and_trains(backbone_path):
+    """``flow_source=previous_latent`` end to end: with a zero field (and no source noise) every rollout step, in
+    either runtime, returns the encoder's latent, so the spliced grid with difference decoding is the current one."""
+    torch.manual_seed(11)  # weights no other test exported
+    config = ahead_config(backbone_path, flow_source="previous_latent", flow_source_noise=0.0, decoder_difference=True)
+    model = AheadPolicy(config).model.eval()
+    torch.nn.init.zeros_(model.dynamics.output[-1].weight)
+    torch.nn.init.zeros_(model.dynamics.output[-1].bias)
+    g = torch.Generator().manual_seed(0)
+    z = torch.randn(2, model.config.latent_dim, generator=g)
+    velocity, acceleration = 20 * torch.randn(2, 9, 2, generator=g), torch.randn(2, 9, 2, generator=g)
+    selection = select_tokens(torch.rand(2, 196, generator=g), torch.rand(2, 196, generator=g) > 0.95, 9)
+    for runtime in DYNAMICS_RUNTIMES:
+        model.config.dynamics_runtime = runtime
+        with torch.no_grad():
+            means, u, _ = model.rollout_latents(z, velocity, acceleration, selection, 4, None, g)
+        torch.testing.assert_close(means, z[:, None].expand(-1, 4, -1), rtol=0, atol=1e-5)
+        assert u.abs().max() < 1e-8
+    policy = AheadPolicy(ahead_config(backbone_path, flow_source="previous_latent"))
+    policy.set_stage("world_model")
+    loss, _ = policy.forward(training_batch())
+    loss.backward()
+    assert torch.isfinite(loss) and policy.model.dynamics.output[-1].weight.grad.abs().sum() > 0
+    assert policy.model.encoder.input.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="flow_source"):
+        ahead_config(backbone_path, flow_source="data")
+
+
+def test_own_sample_conditioning_feeds_the_model_its_own_chain(backbone_path, monkeypatch):
+    """``rollout_conditioning=own_samples``: step k+1's loss is conditioned on the sampled chain, not the target."""
+    torch.manual_seed(3)
+    policy = AheadPolicy(ahead_config(backbone_path, flow_source="previous_latent", rollout_conditioning="own_samples"))
+    policy.set_stage("world_model")
+    dynamics, seen = policy.model.dynamics, []
+    integrated = []
+    real_loss, real_integrate = dynamics.loss, dynamics.integrate
+    monkeypatch.setattr(
+        dynamics, "loss", lambda target, previous, c: (seen.append(previous), real_loss(target, previous, c))[1]
+    )
+    monkeypatch.setattr(dynamics, "integrate", lambda *a: (integrated.append(real_integrate(*a)), integrated[-1])[1])
+    loss, _ = policy.forward(training_batch())
+    loss.backward()
+    k_train = policy.config.k_train
+    assert len(seen) == k_train and len(integrated) == k_train
+    assert seen[0].requires_grad  # z_t itself, with gradient into the encoder
+    for previous, chain in zip(seen[1:], integrated, strict=False):
+        assert torch.equal(previous, chain) and not previous.requires_grad
+    assert torch.isfinite(loss) and policy.model.encoder.input.weight.grad.abs().sum() > 0

@@ -23,6 +23,8 @@ EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
 ALIGNMENT_TARGETS = ("current_state", "future_aim")
 PREDICTORS = ("world_model", "kinematic_warp")
 DYNAMICS_RUNTIMES = ("onnxruntime", "torch")
+FLOW_SOURCES = ("noise", "previous_latent")
+ROLLOUT_CONDITIONINGS = ("teacher", "own_samples")
 
 
 @PreTrainedConfig.register_subclass("ahead")
@@ -52,6 +54,13 @@ class AheadConfig(PreTrainedConfig):
     dynamics_hidden / dynamics_blocks / motion_condition_dim: flow-matching network size.
     euler_steps, n_samples, k_max, k_train: 5, 5, 10, 8.
     velocity_noise: sigma = 0.05 |V_i| per sample (Appendix A "Kinematic Update Derivation").
+    flow_source: where each rollout step's flow starts (dynamics.py, "The source"): ``noise`` (the default, the
+        paper's flow from N(0, I)) or ``previous_latent`` (our option: the previous latent plus
+        ``flow_source_noise`` times N(0, I), so an unlearned field predicts persistence).
+    rollout_conditioning: what the world-model stage conditions step ``k + 1`` of the training horizon on
+        (world_model.py): ``teacher`` (the default) the encoder's latent of the true frame ``t + k``;
+        ``own_samples`` (our option) the model's own sampled chain, integrated as at inference without
+        gradient, so training sees the drift a rollout accumulates and learns to pull it back (exposure bias).
     dynamics_runtime: ``onnxruntime`` (the default) or ``torch``: what executes the inference rollout on CPU
         (onnx_runtime.py; the rollout 3.6x faster here, equal to float32 rounding). Training, CUDA and
         non-float32 weights always run torch.
@@ -151,6 +160,9 @@ class AheadConfig(PreTrainedConfig):
     k_max: int = 10
     k_train: int = 8
     velocity_noise: float = 0.05
+    flow_source: str = "noise"
+    flow_source_noise: float = 0.1
+    rollout_conditioning: str = "teacher"
     dynamics_runtime: str = "onnxruntime"
 
     # Halting (Section 4.3, Eq. variance)
@@ -188,6 +200,8 @@ class AheadConfig(PreTrainedConfig):
             "predictor": PREDICTORS,
             "execution_mode": EXECUTION_MODES,
             "dynamics_runtime": DYNAMICS_RUNTIMES,
+            "flow_source": FLOW_SOURCES,
+            "rollout_conditioning": ROLLOUT_CONDITIONINGS,
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
@@ -207,6 +221,8 @@ class AheadConfig(PreTrainedConfig):
         for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens", "rollout_stride"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--policy.{name}={getattr(self, name)} must be >= 1")
+        if self.flow_source_noise < 0:
+            raise ValueError(f"--policy.flow_source_noise={self.flow_source_noise} must be >= 0")
         if self.fixed_horizon is not None and self.fixed_horizon < 1:
             raise ValueError(f"--policy.fixed_horizon={self.fixed_horizon} must be >= 1 (or null: adaptive halting)")
         if self.n_samples < 2:

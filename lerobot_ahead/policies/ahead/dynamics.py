@@ -13,6 +13,15 @@ integrates ``dx/dtau = u_theta(x, tau | c)`` forward from ``tau = 0`` to 1 with 
 Euler steps of size ``1 / euler_steps``. ``x_tau + (1 - tau) u_theta`` is the one-step estimate of
 ``x_1`` (used by the reconstruction loss during training).
 
+The source (``source``): ``noise`` (the paper's "a continuous normalizing flow from noise", Appendix A
+"Alternative Architectures") draws ``x_0 ~ N(0, I)``; ``previous_latent`` (our option, a data-dependent
+coupling of conditional flow matching) starts each step's flow at the previous latent with a little
+noise, ``x_0 = z_{t+k-1} + source_noise * eps``, so the flow only has to carry the latent's *change*: a
+field that has learned nothing keeps the scene where it is (persistence, up to the source noise) instead
+of landing on an arbitrary sample, which is what a small in-domain run needs to predict the first steps at
+least as well as copying the current tokens (docs/ahead.md, "Prediction quality"). The time convention
+is the same for both sources.
+
 The motion condition: each selected token's ``[V_k; A]`` (scaled) plus its grid position goes
 through a per-token MLP, then masked mean and max pooling over the selection give one condition
 vector per sample (the latent is one vector per scene, see encoder.py).
@@ -23,6 +32,7 @@ import math
 import torch
 from torch import Tensor, nn
 
+from lerobot_ahead.policies.ahead.configuration_ahead import FLOW_SOURCES
 from lerobot_ahead.policies.ahead.encoder import GridPositionEmbedding
 
 
@@ -89,10 +99,19 @@ class FlowMatchingDynamics(nn.Module):
     """The velocity field ``u_theta(x_tau, tau | z_prev, motion)`` and its Euler sampler."""
 
     def __init__(
-        self, latent_dim: int, grid: tuple[int, int], hidden: int = 384, blocks: int = 2, condition_dim: int = 64
+        self,
+        latent_dim: int,
+        grid: tuple[int, int],
+        hidden: int = 384,
+        blocks: int = 2,
+        condition_dim: int = 64,
+        source: str = "noise",
+        source_noise: float = 0.1,
     ) -> None:
         super().__init__()
-        self.latent_dim = latent_dim
+        if source not in FLOW_SOURCES:
+            raise ValueError(f"flow source {source!r} is not known; valid: {', '.join(FLOW_SOURCES)}")
+        self.latent_dim, self.source, self.source_noise = latent_dim, source, source_noise
         self.motion = MotionCondition(grid, condition_dim)
         self.time = TimeEmbedding(condition_dim)
         # the input layer, split by what changes when: x every Euler step, tau per Euler index (the same
@@ -129,6 +148,12 @@ class FlowMatchingDynamics(nn.Module):
         taus = torch.arange(steps, device=like.device, dtype=like.dtype) * (1.0 / steps)
         return self.input_time(self.time(taus))
 
+    def start(self, previous: Tensor, noise: Tensor) -> Tensor:
+        """``x_0`` of one rollout step from standard-normal ``noise`` (module docstring, "The source")."""
+        if self.source == "noise":
+            return noise
+        return previous + self.source_noise * noise
+
     def sample(
         self,
         previous: Tensor,
@@ -137,21 +162,22 @@ class FlowMatchingDynamics(nn.Module):
         generator: torch.Generator | None = None,
         times: Tensor | None = None,
     ) -> Tensor:
-        """Integrate from noise at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps.
+        """Integrate from the source at ``tau = 0`` to a sample at ``tau = 1`` with ``steps`` Euler steps.
 
         ``times``: :meth:`euler_times` for these ``steps``, when the caller already has it.
         """
-        x = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
+        noise = torch.randn(previous.shape, generator=generator, device=previous.device, dtype=previous.dtype)
+        x = self.start(previous, noise)
         times = self.euler_times(steps, x) if times is None else times  # (steps, hidden), shared by the batch
         return self.integrate(x, self.context(previous, condition), times)
 
-    def integrate(self, noise: Tensor, context: Tensor, times: Tensor) -> Tensor:
-        """Euler steps ``x <- x + u_theta(x, tau_i) / steps`` from ``noise`` at ``tau = 0`` to ``tau = 1``.
+    def integrate(self, start: Tensor, context: Tensor, times: Tensor) -> Tensor:
+        """Euler steps ``x <- x + u_theta(x, tau_i) / steps`` from ``start`` (:meth:`start`) at ``tau = 0`` to 1.
 
         ``context``: :meth:`context` of the batch; ``times (steps, hidden)``: :meth:`euler_times`, whose
         length is the number of Euler steps.
         """
-        x, steps = noise, times.shape[0]
+        x, steps = start, times.shape[0]
         h = 1.0 / steps
         taus = torch.arange(steps, device=x.device, dtype=x.dtype) * h
         for step in range(steps):
@@ -160,8 +186,13 @@ class FlowMatchingDynamics(nn.Module):
         return x
 
     def loss(self, target: Tensor, previous: Tensor, condition: Tensor) -> tuple[Tensor, Tensor]:
-        """Conditional flow-matching loss per sample ``(B,)`` and the one-step estimate of ``x_1``."""
-        noise = torch.randn_like(target)
+        """Conditional flow-matching loss per sample ``(B,)`` and the one-step estimate of ``x_1``.
+
+        With the ``previous_latent`` source the flow starts at ``previous`` without gradient (the
+        condition still carries it): the encoder is shaped by what it must predict, not by where the
+        flow starts.
+        """
+        noise = self.start(previous.detach(), torch.randn_like(target))
         tau = torch.rand(target.shape[0], device=target.device, dtype=target.dtype)
         x_tau = (1 - tau[:, None]) * noise + tau[:, None] * target
         predicted = self.velocity(x_tau, tau, previous, condition)
@@ -170,11 +201,12 @@ class FlowMatchingDynamics(nn.Module):
 
 
 class RolloutStep(nn.Module):
-    """One autoregressive rollout step, noise given: motion condition -> context -> Euler integration.
+    """One autoregressive rollout step, its start given: motion condition -> context -> Euler integration.
 
-    ``forward(noise, previous, motion, index, keep, times)``: ``noise, previous (B, d_z)``, ``motion
+    ``forward(start, previous, motion, index, keep, times)``: ``start`` (the flow's ``x_0``,
+    :meth:`FlowMatchingDynamics.start`), ``previous (B, d_z)``, ``motion
     (B, S, 4)`` scaled ``[V_k; A]`` of the selected tokens, ``index (B, S)`` long, ``keep (B, S)`` bool,
-    ``times`` :meth:`FlowMatchingDynamics.euler_times` -> the next latent ``(B, d_z)``. The noise is an
+    ``times`` :meth:`FlowMatchingDynamics.euler_times` -> the next latent ``(B, d_z)``. The start is an
     input so that the torch and the ONNX Runtime executions of this module (onnx_runtime.py) draw the
     same random stream from the caller's generator.
     """
@@ -184,7 +216,7 @@ class RolloutStep(nn.Module):
         self.dynamics = dynamics
 
     def forward(
-        self, noise: Tensor, previous: Tensor, motion: Tensor, index: Tensor, keep: Tensor, times: Tensor
+        self, start: Tensor, previous: Tensor, motion: Tensor, index: Tensor, keep: Tensor, times: Tensor
     ) -> Tensor:
         condition = self.dynamics.motion(motion, index, keep)
-        return self.dynamics.integrate(noise, self.dynamics.context(previous, condition), times)
+        return self.dynamics.integrate(start, self.dynamics.context(previous, condition), times)

@@ -20,10 +20,10 @@ parallel eval workers never read half a file; an unreadable cache file is export
 keeps the ``CACHE_MAX_FILES`` most recently used exports (training with periodic evaluation makes one
 per evaluation).
 
-The noise is drawn by the caller in torch (from its generator), so both runtimes see the same random
-stream; outputs agree with torch's to float32 rounding (tested). Used only for inference on CPU
-without gradients with float32 weights (``AheadConfig.dynamics_runtime``); training, CUDA and other
-dtypes run torch.
+The noise (and from it the flow's start, ``FlowMatchingDynamics.start``) is drawn by the caller in
+torch (from its generator), so both runtimes see the same random stream; outputs agree with torch's to
+float32 rounding (tested). Used only for inference on CPU without gradients with float32 weights
+(``AheadConfig.dynamics_runtime``); training, CUDA and other dtypes run torch.
 """
 
 import contextlib
@@ -41,8 +41,8 @@ from torch import Tensor
 
 from lerobot_ahead.policies.ahead.dynamics import FlowMatchingDynamics, RolloutStep
 
-INPUT_NAMES = ("noise", "previous", "motion", "index", "keep", "times")
-EXPORT_FORMAT = 1  # bump when RolloutStep's inputs or the export's settings change
+INPUT_NAMES = ("start", "previous", "motion", "index", "keep", "times")
+EXPORT_FORMAT = 2  # bump when RolloutStep's inputs or the export's settings change
 CACHE_MAX_FILES = 32
 
 _RUNNERS: "weakref.WeakKeyDictionary[FlowMatchingDynamics, tuple[tuple, OnnxRolloutStep]]" = weakref.WeakKeyDictionary()
@@ -116,10 +116,10 @@ class OnnxRolloutStep:
         self.session = onnxruntime.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
     def __call__(
-        self, noise: Tensor, previous: Tensor, motion: Tensor, index: Tensor, keep: Tensor, times: Tensor
+        self, start: Tensor, previous: Tensor, motion: Tensor, index: Tensor, keep: Tensor, times: Tensor
     ) -> Tensor:
         feeds = {
-            "noise": noise.detach().cpu().float().numpy(),
+            "start": start.detach().cpu().float().numpy(),
             "previous": previous.detach().cpu().float().numpy(),
             "motion": motion.detach().cpu().float().numpy(),
             "index": index.detach().cpu().to(torch.long).numpy(),

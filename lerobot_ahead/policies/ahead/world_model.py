@@ -16,8 +16,9 @@ precomputed motion features):
 
 - flow matching: for ``k = 1..K_train`` the network regresses the rectified-flow velocity towards
   the target latent ``z*_{t+k} = g_enc(v~_{t+k}^(S))`` (same selected positions, no gradient into
-  the target), conditioned on ``z_t`` (k = 1, with gradient) or ``z*_{t+k-1}`` (teacher forcing)
-  and on ``V_k`` from the kinematic update;
+  the target), conditioned on ``z_t`` (k = 1, with gradient) or ``z*_{t+k-1}`` (teacher forcing;
+  ``rollout_conditioning=own_samples``: the model's own chain sampled from ``z_t`` as at inference, no
+  gradient) and on ``V_k`` from the kinematic update;
 - reconstruction over the horizon (Eq. pretrain-loss): ``g_dec`` of the one-step flow estimate of
   ``z_{t+k}`` against the true future tokens ``v_{t+k}^(S)``; plus ``g_dec(z*_{t+k})`` for one random
   ``k`` per sample with gradient into the encoder (an auto-encoding term that keeps the latent
@@ -97,7 +98,13 @@ class AheadWorldModel(nn.Module):
             config.dropout,
         )
         self.dynamics = FlowMatchingDynamics(
-            config.latent_dim, grid, config.dynamics_hidden, config.dynamics_blocks, config.motion_condition_dim
+            config.latent_dim,
+            grid,
+            config.dynamics_hidden,
+            config.dynamics_blocks,
+            config.motion_condition_dim,
+            config.flow_source,
+            config.flow_source_noise,
         )
         self.decoder = TokenDecoder(config.latent_dim, token_dim, grid, config.decoder_hidden)
         self.alignment = FeatureAlignment(token_dim, config.alignment_hidden)
@@ -195,7 +202,8 @@ class AheadWorldModel(nn.Module):
         for k in range(1, k_max + 1):
             v_k = velocity_noise(kinematic_velocity(v0, acc, k, cfg.dt), cfg.velocity_noise, generator)
             noise = torch.randn(chains.shape, generator=generator, device=chains.device, dtype=chains.dtype)
-            chains = step(noise, chains, self.motion_features(v_k, acc), index, keep, times).to(z.device)
+            start = self.dynamics.start(chains, noise)
+            chains = step(start, chains, self.motion_features(v_k, acc), index, keep, times).to(z.device)
             samples = chains.view(b, s, -1)
             means.append(samples.mean(1))
             uncertainty.append(sample_variance(samples))
@@ -311,12 +319,21 @@ class AheadWorldModel(nn.Module):
 
         fm_terms, rec_terms = [], []
         previous = z0
+        own = cfg.rollout_conditioning == "own_samples"
+        with torch.no_grad():
+            times = self.dynamics.euler_times(cfg.euler_steps, z0) if own else None
         for k in range(1, horizon + 1):
             condition = self.condition(velocity_noise(v0, cfg.velocity_noise), acc, k, selection)
             fm, estimate = self.dynamics.loss(targets[:, k - 1], previous, condition)
             fm_terms.append(fm)
             rec_terms.append(token_error(self.decode_tokens(estimate, z0, current, index), true_tokens[:, k]))
-            previous = targets[:, k - 1]
+            if own:  # the next step starts where this model's own sampled chain is, as in a rollout
+                with torch.no_grad():
+                    chain = previous.detach()
+                    start = self.dynamics.start(chain, torch.randn_like(chain))
+                    previous = self.dynamics.integrate(start, self.dynamics.context(chain, condition), times)
+            else:
+                previous = targets[:, k - 1]
         future_valid = valid[:, 1:].to(tokens.dtype)  # (B, K)
         if sample_weight is not None:
             future_valid = future_valid * sample_weight[:, None]
