@@ -1,27 +1,41 @@
 #!/usr/bin/env bash
 # The AHEAD checkpoint for dyn_conveyor, end to end (docs/ahead.md):
-#   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [ALIGN_STEPS=150]
-# 1. world model (configs/ahead/world_model_conveyor.yaml), 2. alignment, 3. tau_u. A finished world-model
-# stage (outputs/train/ahead_conveyor_wm) is reused: delete that folder to retrain it; the alignment stage
-# always reruns. Needs data/dyn_conveyor_ahead_tokens (bash scripts/make_ahead_conveyor_data.sh record && ...
-# encode) and the frozen VLA at checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
+#   bash scripts/train_ahead_conveyor.sh [WM_STEPS=800] [ALIGN_STEPS=150] [WM_CONFIG=configs/ahead/world_model_conveyor.yaml]
+# 1. world model (WM_CONFIG), 2. alignment (ALIGN_STEPS=0 skips it: the alignment layer stays its identity
+# initialization), 3. tau_u. A finished world-model stage (the config's output_dir) is reused: delete that
+# folder to retrain it; the alignment stage always reruns. Needs data/dyn_conveyor_ahead_tokens
+# (bash scripts/make_ahead_conveyor_data.sh record && ... encode) and the frozen VLA at
+# checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
+# The shipped checkpoint: bash scripts/train_ahead_conveyor.sh 1200 0 configs/ahead/world_model_conveyor_bridge.yaml
 set -euo pipefail
 cd "$(dirname "$0")/.."
 wm_steps=${1:-800}
 align_steps=${2:-150}
-wm=outputs/train/ahead_conveyor_wm/checkpoints/last/pretrained_model
+wm_config=${3:-configs/ahead/world_model_conveyor.yaml}
+wm_dir=$(sed -n 's/^output_dir: *//p' "$wm_config")
+if [ -z "$wm_dir" ]; then
+  echo "$wm_config names no output_dir" >&2
+  exit 2
+fi
+wm=$wm_dir/checkpoints/last/pretrained_model
 if [ -f "$wm/model.safetensors" ]; then
   echo "world-model stage already trained: $wm"
 else
-  rm -rf outputs/train/ahead_conveyor_wm
-  .venv/bin/lerobot-train --config_path=configs/ahead/world_model_conveyor.yaml --steps="$wm_steps" \
+  rm -rf "$wm_dir"
+  .venv/bin/lerobot-train --config_path="$wm_config" --steps="$wm_steps" \
     --policy.scheduler_decay_steps="$wm_steps" --save_freq="$wm_steps"
 fi
-rm -rf outputs/train/ahead_conveyor_align
-.venv/bin/lerobot-train --config_path=configs/ahead/alignment_conveyor.yaml --steps="$align_steps" \
-  --save_freq="$align_steps" --policy.path="$wm" \
-  --policy.stage=alignment --policy.scheduler_warmup_steps=20 --policy.scheduler_decay_steps="$align_steps"
-final=outputs/train/ahead_conveyor_align/checkpoints/last/pretrained_model
+if [ "$align_steps" -gt 0 ]; then
+  rm -rf outputs/train/ahead_conveyor_align
+  .venv/bin/lerobot-train --config_path=configs/ahead/alignment_conveyor.yaml --steps="$align_steps" \
+    --save_freq="$align_steps" --policy.path="$wm" \
+    --policy.stage=alignment --policy.scheduler_warmup_steps=20 --policy.scheduler_decay_steps="$align_steps"
+  final=outputs/train/ahead_conveyor_align/checkpoints/last/pretrained_model
+else
+  final=$wm_dir/without_alignment
+  rm -rf "$final"
+  cp -r "$wm" "$final"
+fi
 .venv/bin/lerobot-ahead-calibrate --config_path=configs/ahead/calibrate_tau_u.yaml --policy_path="$final"
 rm -rf checkpoints/ahead_conveyor
 cp -r "$final" checkpoints/ahead_conveyor

@@ -587,3 +587,47 @@ def test_own_sample_conditioning_feeds_the_model_its_own_chain(backbone_path, mo
     for previous, chain in zip(seen[1:], integrated, strict=False):
         assert torch.equal(previous, chain) and not previous.requires_grad
     assert torch.isfinite(loss) and policy.model.encoder.input.weight.grad.abs().sum() > 0
+
+
+def test_hand_tokens_kept_current_are_the_patches_around_the_projected_tcp(backbone_path):
+    """keep_hand_tokens_radius: the backbone places the TCP (state, unnormalized) through its camera; the
+    spliced grid keeps the current tokens there, and a backbone without a camera says which flag to unset."""
+    from test_minivla import _camera_readout_policy
+
+    from lerobot_ahead.backbones.interface import BackboneReference
+    from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone
+
+    camera_vla = MiniVLABackbone(_camera_readout_policy(), BackboneReference("minivla", "in-memory", None))
+    head = camera_vla.policy.model.object_head
+    tcp = torch.tensor([[0.45, -0.05, 0.11], [0.30, 0.10, 0.25]])
+    state = torch.zeros(2, 12)
+    state[:, :3] = (tcp - head.tcp_mean) / head.tcp_std
+    near = camera_vla.robot_patches(state, 1)
+    cols = camera_vla.grid.cols
+    for b, (row, col) in enumerate(head.camera(tcp).round().long().tolist()):
+        expected = {
+            (r, c) for r in range(row - 1, row + 2) for c in range(col - 1, col + 2) if 0 <= r < 14 and 0 <= c < 14
+        }
+        assert {(int(i) // cols, int(i) % cols) for i in near[b].nonzero().flatten()} == expected
+    policy = AheadPolicy(ahead_config(backbone_path, keep_hand_tokens_radius=1))
+    with pytest.raises(BackboneError, match="keep_hand_tokens_radius=null"):
+        policy.backbone.robot_patches(state, 1)
+    # the world model's splice: kept-current positions hold the observed tokens even where selected
+    model = policy.model.eval()
+    g = torch.Generator().manual_seed(0)
+    tokens = torch.randn(2, 196, TOKEN_DIM, generator=g)
+    velocity, acceleration = 30 * torch.randn(2, 196, 2, generator=g), torch.randn(2, 196, 2, generator=g)
+    instruction = policy.backbone.encode_instruction(["pick up the red cup"] * 2)
+    torch.nn.init.normal_(model.alignment.net[-1].weight)  # so that a spliced token visibly differs
+    full = model.predict(tokens, velocity, acceleration, instruction, torch.Generator().manual_seed(1))
+    replaced = torch.zeros(2, 196, dtype=torch.bool).scatter(1, full.selection.index, full.selection.keep)
+    keep_current = replaced & (torch.rand(2, 196, generator=g) < 0.5)
+    kept = model.predict(
+        tokens, velocity, acceleration, instruction, torch.Generator().manual_seed(1), None, keep_current
+    )
+    assert keep_current.any() and (replaced & ~keep_current).any()
+    assert torch.equal(kept.tokens[keep_current], tokens[keep_current])
+    assert torch.equal(kept.tokens[~keep_current], full.tokens[~keep_current])
+    assert not torch.equal(full.tokens[keep_current], tokens[keep_current])
+    with pytest.raises(ValueError, match="keep_hand_tokens_radius"):
+        ahead_config(backbone_path, keep_hand_tokens_radius=-1)

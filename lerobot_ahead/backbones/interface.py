@@ -99,6 +99,16 @@ class FrozenVLABackbone(nn.Module, abc.ABC):
     ) -> torch.Tensor:
         """The action chunk ``(B, K, A)`` the VLA decodes from a (possibly predicted) token grid."""
 
+    def robot_patches(self, state: torch.Tensor, radius: int) -> torch.Tensor:
+        """``(B, N)`` bool: the patches within ``radius`` (Chebyshev, in patches) of where the robot's hand is
+        in the image, from the (normalized) ``state`` and the camera calibration; used by AHEAD's
+        ``keep_hand_tokens_radius``. A backbone that knows neither says so."""
+        del state, radius
+        raise BackboneError(
+            f"{type(self).__name__} does not know where the robot's hand is in its image (it needs the TCP from "
+            "the state and a camera calibration); run AHEAD with --policy.keep_hand_tokens_radius=null"
+        )
+
 
 def check_images(images: torch.Tensor, grid: PatchGrid, owner: str) -> None:
     """Channel-first float RGB of the encoder's size, or a clear error that says what to change."""

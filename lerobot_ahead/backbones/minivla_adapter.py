@@ -79,3 +79,20 @@ class MiniVLABackbone(FrozenVLABackbone):
         # No torch.no_grad here: the weights are frozen, but AHEAD's alignment stage (paper Eq.
         # alignment-loss) back-propagates the action error through the decoder into its input tokens.
         return self.policy.model.decode_actions(patch_tokens, instruction, state)
+
+    def robot_patches(self, state: torch.Tensor, radius: int) -> torch.Tensor:
+        """The patches around the TCP (the state's first three entries, unnormalized with the statistics the
+        camera readout holds) projected through the checkpoint's nominal camera (``keypoint_camera_*``)."""
+        head = self.policy.model.object_head
+        camera = getattr(head, "camera", None)
+        if camera is None or not hasattr(head, "tcp_mean"):
+            raise BackboneError(
+                "this minivla checkpoint has no camera readout (a geometric voting object head with "
+                "keypoint_camera_*), so it cannot place the hand in the image; run AHEAD with "
+                "--policy.keep_hand_tokens_radius=null"
+            )
+        tcp = state[..., :3].to(head.tcp_mean.dtype) * head.tcp_std + head.tcp_mean
+        row, col = camera(tcp).round().unbind(-1)  # (B,) each, in patches
+        index = torch.arange(self.grid.num_patches, device=state.device)
+        rows, cols = index // self.grid.cols, index % self.grid.cols
+        return ((rows[None] - row[:, None]).abs() <= radius) & ((cols[None] - col[:, None]).abs() <= radius)

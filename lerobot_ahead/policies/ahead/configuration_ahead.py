@@ -81,6 +81,12 @@ class AheadConfig(PreTrainedConfig):
         where the paper is silent; ``AheadWorldModel.decode_tokens``): the decoder's reconstruction
         error cancels, so small horizons cannot fall behind persistence through it. False (the default,
         as checkpoints trained before it was added): ``g_dec(z_{t+k})``.
+    keep_hand_tokens_radius: None (the default, the paper's splice): every selected token is replaced by its
+        prediction. R (our addition): the spliced grid keeps the current tokens within R patches of where the
+        robot's hand is in the image (the TCP from the state through the camera calibration, the backbone's
+        ``robot_patches``), so a VLA that reads the object relative to its hand in the image is not shown a
+        hand the world model moved as the demonstrations' arm would have (docs/ahead.md, "Flow from the previous
+        latent").
     execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
         (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
     fps: control rate of the data and the env.
@@ -174,6 +180,7 @@ class AheadConfig(PreTrainedConfig):
     decoder_hidden: int = 512
     alignment_hidden: int = 256
     decoder_difference: bool = False
+    keep_hand_tokens_radius: int | None = None
     alignment_target: str = "current_state"
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
@@ -221,6 +228,10 @@ class AheadConfig(PreTrainedConfig):
         for name in ("euler_steps", "n_samples", "k_max", "k_train", "max_selected_tokens", "rollout_stride"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--policy.{name}={getattr(self, name)} must be >= 1")
+        if self.keep_hand_tokens_radius is not None and self.keep_hand_tokens_radius < 0:
+            raise ValueError(
+                f"--policy.keep_hand_tokens_radius={self.keep_hand_tokens_radius} must be >= 0 (or null: splice all)"
+            )
         if self.flow_source_noise < 0:
             raise ValueError(f"--policy.flow_source_noise={self.flow_source_noise} must be >= 0")
         if self.fixed_horizon is not None and self.fixed_horizon < 1:

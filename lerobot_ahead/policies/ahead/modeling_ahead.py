@@ -303,7 +303,12 @@ class AheadPolicy(PreTrainedPolicy):
         state = batch[OBS_STATE]
         tokens = self.backbone.encode_patches(self.backbone.preprocess_images(images))
         cfg = self.config
-        prediction = self.model.predict(tokens, velocity, acceleration, instruction, fixed_horizon=cfg.fixed_horizon)
+        hand = None
+        if cfg.keep_hand_tokens_radius is not None:
+            hand = self.backbone.robot_patches(state, cfg.keep_hand_tokens_radius)
+        prediction = self.model.predict(
+            tokens, velocity, acceleration, instruction, fixed_horizon=cfg.fixed_horizon, keep_current=hand
+        )
         predicted, horizon = prediction.tokens, prediction.horizon
         if cfg.predictor == "kinematic_warp":  # the diagnostic predictor (configuration_ahead.py)
             steps = cfg.fixed_horizon or cfg.k_max

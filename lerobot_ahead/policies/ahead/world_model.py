@@ -224,8 +224,13 @@ class AheadWorldModel(nn.Module):
         instruction: InstructionEmbedding,
         generator: torch.Generator | None = None,
         fixed_horizon: int | None = None,
+        keep_current: Tensor | None = None,
     ) -> Prediction:
-        """One predict step on ``tokens (B, N, d)``, ``velocity/acceleration (B, N, 2)`` (module docstring)."""
+        """One predict step on ``tokens (B, N, d)``, ``velocity/acceleration (B, N, 2)`` (module docstring).
+
+        ``keep_current (B, N)`` bool: grid positions whose current tokens the spliced grid keeps even where they
+        are selected (``AheadConfig.keep_hand_tokens_radius``); the rollout still reads them.
+        """
         cfg = self.config
         enriched, saliency, selection = self.select(tokens, velocity, acceleration, instruction)
         index, keep = selection.index, selection.keep
@@ -243,7 +248,8 @@ class AheadWorldModel(nn.Module):
         final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
         current = gather_tokens(tokens, index)
         predicted = self.alignment(self.decode_tokens(final, z, current, index))
-        return Prediction(splice(tokens, predicted, index, keep), horizon, uncertainty, selection, saliency)
+        spliced = keep if keep_current is None else keep & ~keep_current.gather(1, index)
+        return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
 
     @torch.no_grad()
     def decoded_rollout(
