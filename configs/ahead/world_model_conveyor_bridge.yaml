@@ -3,7 +3,10 @@
 # (--policy.decoder_difference=true): an unlearned field then predicts persistence, and training only has to
 # add the change; each training step after the first is conditioned on the model's own sampled chain
 # (--policy.rollout_conditioning=own_samples), as a rollout is. Otherwise world_model_conveyor.yaml (same
-# data, held-out episodes, model size), trained 1200 steps (about 40 min here). Run:  lerobot-train --config_path=configs/ahead/world_model_conveyor_bridge.yaml
+# data, held-out episodes, model size), trained 1200 steps (52 min here). The shipped checkpoints/ahead_conveyor:
+#   bash scripts/train_ahead_conveyor.sh 1200 0 configs/ahead/world_model_conveyor_bridge.yaml
+# (its keep_hand_tokens_radius was written into config.json after training; the field only acts at inference).
+# The stage alone:  lerobot-train --config_path=configs/ahead/world_model_conveyor_bridge.yaml
 dataset:
   repo_id: local/dyn_conveyor_ahead_tokens
   root: data/dyn_conveyor_ahead_tokens
@@ -22,6 +25,7 @@ policy:
   flow_source_noise: 0.1
   decoder_difference: true
   rollout_conditioning: own_samples
+  keep_hand_tokens_radius: 2  # inference only: the spliced grid keeps the tokens around the hand current
   scheduler_warmup_steps: 50
   scheduler_decay_steps: 1200
 output_dir: outputs/train/ahead_conveyor_bridge_wm
