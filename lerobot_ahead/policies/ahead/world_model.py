@@ -335,9 +335,7 @@ class AheadWorldModel(nn.Module):
             rec_terms.append(token_error(self.decode_tokens(estimate, z0, current, index), true_tokens[:, k]))
             if own:  # the next step starts where this model's own sampled chain is, as in a rollout
                 with torch.no_grad():
-                    chain = previous.detach()
-                    start = self.dynamics.start(chain, torch.randn_like(chain))
-                    previous = self.dynamics.integrate(start, self.dynamics.context(chain, condition), times)
+                    previous = self.dynamics.sample(previous.detach(), condition, cfg.euler_steps, times=times)
             else:
                 previous = targets[:, k - 1]
         future_valid = valid[:, 1:].to(tokens.dtype)  # (B, K)
