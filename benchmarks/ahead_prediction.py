@@ -97,22 +97,13 @@ def ahead_predictions(
 
     ``tokens (B, N, d)``, ``velocity/acceleration (B, N, 2)`` -> predicted grids ``(B, k_max, N, d)`` and
     the selected mask ``(B, N)``. Step ``k`` equals ``model.predict(..., fixed_horizon=k)`` with the same
-    generator state: both run the same rollout, whose first ``k`` steps do not depend on ``k_max``.
+    generator state (``AheadWorldModel.aligned_rollout``), the calibrated shrinkage included.
     """
     from lerobot_ahead.policies.ahead.decoder import splice
-    from lerobot_ahead.policies.ahead.saliency import gather_tokens
 
-    enriched, _, selection = model.select(tokens, velocity, acceleration, instruction)
+    predicted, _, selection = model.aligned_rollout(tokens, velocity, acceleration, instruction, k_max, generator)
     index, keep = selection.index, selection.keep
-    z = model.encoder(gather_tokens(enriched, index), index, keep)
-    means, _, _ = model.rollout_latents(
-        z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, k_max, None, generator
-    )
-    current = gather_tokens(tokens, index)
-    grids = [
-        splice(tokens, model.alignment(model.decode_tokens(means[:, k], z, current, index)), index, keep)
-        for k in range(means.shape[1])
-    ]
+    grids = [splice(tokens, predicted[:, k], index, keep) for k in range(predicted.shape[1])]
     selected = torch.zeros(tokens.shape[:2], dtype=torch.bool, device=tokens.device)
     selected.scatter_(1, index, keep)
     return torch.stack(grids, 1), selected

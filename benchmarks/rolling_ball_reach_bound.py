@@ -16,6 +16,12 @@ ignoring the arm's joint limits, its braking curve and its orientation. That is 
 counts are a lower bound on the episodes no reach can block; ``r`` = 0 asks for the TCP to touch the
 ball, 10 cm lets any part of the hand within 10 cm of it count. Same env seeds as
 `benchmarks/expert_success.py` (``SEED_BASE + i``), default 158 ms latency.
+
+The *whole-hand* bound (``untouchable_by_hand``, per ``--hand-caps`` pair) asks less of a controller still: an
+episode is untouchable when no part of the Franka Hand (fingers fully open, palm; each at its best yaw) can touch
+the ball anywhere on its path in time, moving from rest in a straight line without having to brake. An
+untouchable episode is one no controller with those caps can save, so ``100 - untouchable`` % bounds any
+expert's success in the cell from above.
 """
 
 from __future__ import annotations
@@ -53,6 +59,58 @@ def unreachable(env, tolerance_m: float) -> bool:
     return True
 
 
+# The Franka Hand around its TCP (lerobot_ahead/sim/panda.py), pointing down, as vertical cylinders whose
+# radius is the part's farthest horizontal extent at any yaw (so the bound takes the best yaw for free):
+# (radius, lowest, highest point relative to the TCP) [m]. The fingers fully open (8 cm; each link 2.1 cm
+# by 1.6 cm, outer faces 5.6 cm from the centre; the gap between them counted as solid) reach from 3 mm
+# below the TCP to 4.5 cm above it; the palm (4.6 cm by 20 cm) from 4.34 to 10.34 cm above it. Only these
+# bodies count as the gripper in the success check.
+HAND_PARTS_M = ((math.hypot(0.0105, 0.056), -0.003, 0.045), (math.hypot(0.023, 0.1), 0.0434, 0.1034))
+
+
+def distance_to_touch_by_hand(ball_from_tcp: np.ndarray, ball_radius_m: float) -> float:
+    """How far the TCP must move, at least, before some part of the hand (HAND_PARTS_M) touches a ball at
+    ``ball_from_tcp`` (the ball's centre relative to the TCP): the distance from that point to the
+    nearest part's cylinder, less the ball's radius."""
+    horizontal = float(np.linalg.norm(ball_from_tcp[:2]))
+    height = float(ball_from_tcp[2])
+    gaps = [
+        math.hypot(max(horizontal - radius, 0.0), max(low - height, height - high, 0.0))
+        for radius, low, high in HAND_PARTS_M
+    ]
+    return max(min(gaps) - ball_radius_m, 0.0)
+
+
+def min_time_to_pass_s(distance_m: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
+    """Straight-line time over ``distance_m`` from rest at the caps, arriving at any speed (no braking)."""
+    if distance_m <= speed_max_m_s**2 / (2.0 * accel_max_m_s2):
+        return math.sqrt(2.0 * distance_m / accel_max_m_s2)
+    return distance_m / speed_max_m_s + speed_max_m_s / (2.0 * accel_max_m_s2)
+
+
+def untouchable_by_hand(env, speed_max_m_s: float | None = None, accel_max_m_s2: float | None = None) -> bool:
+    """Whether no part of the hand can touch the ball anywhere on its path before the board's end: for
+    every point, the latency plus :func:`min_time_to_pass_s` over :func:`distance_to_touch_by_hand` from
+    the TCP at reset is later than the ball. Optimistic everywhere (best yaw, the fingers' gap solid, no
+    braking, the board and the arm's joints ignored, a touch enough, where the success check wants the
+    ball's speed halved), so an untouchable episode is one that no controller with these end-effector
+    caps (the env's by default) can save."""
+    from lerobot_ahead.envs.scenes.rolling_ball import BALL_RADIUS_M, BOARD_HALF_LENGTH_M
+
+    state, scene, limits = env.privileged_state(), env.scene, env.controller.limits
+    speed_max = limits.ee_speed_max_m_s if speed_max_m_s is None else speed_max_m_s
+    accel_max = limits.ee_accel_max_m_s2 if accel_max_m_s2 is None else accel_max_m_s2
+    board_end = BOARD_HALF_LENGTH_M * math.cos(scene.episode.slope_rad)
+    for dt in np.arange(0.0, HORIZON_S, PATH_STEP_S):
+        ball = env.predict_object_position(state.time_s + dt)
+        if float(np.dot(ball - scene.board_point(0.0), scene.motion_direction())) > board_end:
+            return True
+        distance = distance_to_touch_by_hand(ball - state.tcp_position, BALL_RADIUS_M)
+        if state.latency_s + min_time_to_pass_s(distance, speed_max, accel_max) <= dt:
+            return False
+    return True
+
+
 def make_env(speed_cm_s: float, regime: str):
     """The rolling-ball gymnasium env of a cell (as the benchmark builds it) and its unwrapped env."""
     import gymnasium as gym
@@ -77,24 +135,63 @@ def count_unreachable(speed_cm_s: float, regime: str, episodes: int, tolerances:
     return counts
 
 
+def count_untouchable_by_hand(
+    speed_cm_s: float, regime: str, episodes: int, caps: list[tuple[float, float]]
+) -> list[int]:
+    """Episodes of a rolling-ball cell no part of the hand can touch in time, per (speed, acceleration) cap."""
+    gym_env, env = make_env(speed_cm_s, regime)
+    counts = [0] * len(caps)
+    for i in range(episodes):
+        env.reset(seed=SEED_BASE + i)
+        for j, (speed_max, accel_max) in enumerate(caps):
+            counts[j] += untouchable_by_hand(env, speed_max, accel_max)
+    gym_env.close()
+    return counts
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--speeds", type=float, nargs="*", default=[20.0, 25.0, 30.0])
     parser.add_argument("--tolerances", type=float, nargs="*", default=[0.0, 0.03, 0.1], help="metres")
     parser.add_argument("--regime", default="accelerate")
+    parser.add_argument(
+        "--hand-caps",
+        type=float,
+        nargs="*",
+        default=[1.0, 5.0, 1.7, 13.0],
+        help="(m/s, m/s^2) pairs for the whole-hand bound: the env's default caps and the Panda datasheet's",
+    )
     parser.add_argument("--out", type=Path, default=Path("docs/benchmarks/rolling_ball_reach_bound.json"))
     args = parser.parse_args()
+    if len(args.hand_caps) % 2:
+        parser.error("--hand-caps takes (m/s, m/s^2) pairs: an even count of numbers")
+    caps = list(zip(args.hand_caps[::2], args.hand_caps[1::2], strict=True))
     print(f"unreachable episodes of {args.episodes} (straight-line bang-bang bound), regime {args.regime}")
     rows = []
     for speed in args.speeds:
         counts = count_unreachable(speed, args.regime, args.episodes, args.tolerances)
-        print(f"{speed:5g} cm/s  " + "  ".join(f"tolerance {t:g} m: {n}" for t, n in counts.items()), flush=True)
-        rows.append({"speed_cm_s": speed, "unreachable_by_tolerance_m": {str(t): n for t, n in counts.items()}})
+        by_hand = count_untouchable_by_hand(speed, args.regime, args.episodes, caps)
+        text = "  ".join(f"tolerance {t:g} m: {n}" for t, n in counts.items())
+        text += "  " + "  ".join(
+            f"whole hand at {v:g} m/s, {a:g} m/s^2: {n}" for (v, a), n in zip(caps, by_hand, strict=True)
+        )
+        print(f"{speed:5g} cm/s  {text}", flush=True)
+        rows.append(
+            {
+                "speed_cm_s": speed,
+                "unreachable_by_tolerance_m": {str(t): n for t, n in counts.items()},
+                "untouchable_by_hand": [
+                    {"ee_speed_max_m_s": v, "ee_accel_max_m_s2": a, "episodes": n}
+                    for (v, a), n in zip(caps, by_hand, strict=True)
+                ],
+            }
+        )
     settings = {
         "episodes": args.episodes,
         "regime": args.regime,
         "tolerances_m": args.tolerances,
+        "hand_parts_m": [list(part) for part in HAND_PARTS_M],
         "seed_range": [SEED_BASE, SEED_BASE + args.episodes - 1],
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -217,3 +217,64 @@ def test_bad_input_is_a_clear_error(policy_path, dataset_root, tmp_path, capsys)
     assert "the dataset has episodes 0..1" in capsys.readouterr().err
     assert ap.main([*argv, "--episodes", "0", "--k-max=14", f"--out={tmp_path / 'x.json'}"]) == 2
     assert "too short" in capsys.readouterr().err
+
+
+# ----- shrinkage towards persistence (lerobot-ahead-calibrate --what=prediction_shrinkage) -----
+def test_fitted_shrinkage_is_the_least_squares_blend_and_predict_splices_it(policy_path, dataset_root, tmp_path):
+    """The fit writes K_max factors in [0, 1] into the checkpoint; on the fitted frames the shrunk error is at most
+    persistence's and the raw prediction's at every k; the calibrated policy's grid at horizon k is
+    ``v_t + alpha_k (raw - v_t)`` on the selected tokens (and the raw grid elsewhere); the fit reads only the
+    training episodes (``dataset_episodes``, else the checkpoint's train_config.json)."""
+    import shutil
+
+    from lerobot_ahead.policies.ahead.calibration import CalibrateConfig, CalibrationError, calibrate
+
+    calibrated = tmp_path / "policy"
+    shutil.copytree(policy_path, calibrated)
+    (calibrated / "train_config.json").write_text(json.dumps({"dataset": {"episodes": [1]}}))
+    cfg = CalibrateConfig(
+        what="prediction_shrinkage",
+        policy_path=str(calibrated),
+        dataset_repo_id="local/tiny_tokens",
+        dataset_root=str(dataset_root),
+        samples=6,
+    )
+    record = calibrate(cfg)
+    assert record["episodes"] == [1] and record["fitted_frames"] == 4  # t = 2..5 of the 16 frames, k_max = 10
+    alpha = json.loads((calibrated / "config.json").read_text())["prediction_shrinkage"]
+    assert alpha == record["value"] and len(alpha) == 10 and all(0.0 <= a <= 1.0 for a in alpha)
+    for persistence, raw, shrunk in zip(
+        record["mse_persistence"], record["mse_prediction"], record["mse_shrunk"], strict=True
+    ):
+        assert shrunk <= min(persistence, raw) + 1e-9
+    assert calibrate(CalibrateConfig(**{**cfg.__dict__, "dataset_episodes": [0, 1]}))["episodes"] == [0, 1]
+    with pytest.raises(CalibrationError, match="episodes \\[7\\]"):
+        calibrate(CalibrateConfig(**{**cfg.__dict__, "dataset_episodes": [7]}))
+
+    raw_policy, shrunk_policy = AheadPolicy.from_pretrained(policy_path).eval(), AheadPolicy.from_pretrained(calibrated)
+    alpha = shrunk_policy.config.prediction_shrinkage
+    tokens, velocity, acceleration = (torch.from_numpy(a[2:4]) for a in episode_arrays(0))
+    instruction = raw_policy.backbone.encode_instruction([TASK] * 2)
+    for k in (1, 3):
+        raw, shrunk = (
+            p.model.predict(
+                tokens, velocity, acceleration, instruction, torch.Generator().manual_seed(5), fixed_horizon=k
+            )
+            for p in (raw_policy, shrunk_policy.eval())
+        )
+        selected = torch.zeros(2, 196, dtype=torch.bool).scatter_(1, raw.selection.index, raw.selection.keep)
+        expected = tokens + alpha[k - 1] * (raw.tokens - tokens)
+        torch.testing.assert_close(shrunk.tokens[selected], expected[selected])
+        assert torch.equal(shrunk.tokens[~selected], tokens[~selected])
+
+
+def test_shrinkage_factors_must_cover_k_max_within_zero_and_one(backbone_path):
+    from test_ahead import ahead_config
+
+    with pytest.raises(ValueError, match="prediction_shrinkage"):
+        ahead_config(backbone_path, prediction_shrinkage=[0.5, 0.5])
+    with pytest.raises(ValueError, match="prediction_shrinkage"):
+        ahead_config(backbone_path, prediction_shrinkage=[1.5] * 10)
+    with pytest.raises(ValueError, match="fixed_horizon"):
+        ahead_config(backbone_path, prediction_shrinkage=[0.5] * 10, fixed_horizon=12)
+    assert ahead_config(backbone_path, prediction_shrinkage=[0.5] * 10).prediction_shrinkage == [0.5] * 10

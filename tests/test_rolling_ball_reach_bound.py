@@ -1,7 +1,10 @@
 """benchmarks/rolling_ball_reach_bound.py: the straight-line bound on unreachable rolling-ball episodes."""
 
+import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
@@ -26,3 +29,21 @@ def test_which_fast_balls_on_an_incline_are_out_of_reach():
         found[seed] = (bound.unreachable(env, 0.0), bound.unreachable(env, 0.1))
     gym_env.close()
     assert found == expected
+
+
+def test_the_whole_hand_reaches_further_than_its_tcp():
+    """The hand's parts around the TCP: a ball resting against the fingertips needs no move, one level with the
+    TCP 20 cm out needs 20 cm less the palm's reach (10.3 cm) and the ball's radius, one far below needs the
+    drop to the fingertips; and no move is faster than from rest without braking (the caps' bang-bang)."""
+    radius = 0.032
+    assert bound.distance_to_touch_by_hand(np.array([0.0, 0.0, -0.003 - radius]), radius) == 0.0
+    palm_reach = math.hypot(0.023, 0.1)
+    level = bound.distance_to_touch_by_hand(np.array([0.2, 0.0, 0.06]), radius)  # at the palm's height
+    assert math.isclose(level, 0.2 - palm_reach - radius)
+    below = bound.distance_to_touch_by_hand(np.array([0.0, 0.0, -0.5]), radius)
+    assert math.isclose(below, 0.5 - 0.003 - radius)
+    assert bound.min_time_to_pass_s(0.05, 1.0, 5.0) == math.sqrt(2 * 0.05 / 5.0)  # still accelerating
+    assert math.isclose(bound.min_time_to_pass_s(1.0, 1.0, 5.0), 1.0 + 0.1)
+    # every episode of a small cell is touchable by the whole hand whenever its TCP can touch the ball
+    touch = bound.count_unreachable(30.0, "accelerate", 3, [0.0])[0.0]
+    assert bound.count_untouchable_by_hand(30.0, "accelerate", 3, [(1.0, 5.0)]) <= [touch]

@@ -9,6 +9,17 @@ percentile of the rollout uncertainty u on the training set).
     # tau_u: a trained world model over its own (token-cached) training dataset; written into the checkpoint
     lerobot-ahead-calibrate --what=tau_u --policy_path=outputs/train/ahead_wm/checkpoints/last/pretrained_model \\
         --dataset_repo_id=local/conveyor_ahead --dataset_root=data/conveyor_ahead
+    # prediction_shrinkage (our addition, not in the paper): per-horizon least-squares blend with persistence
+    lerobot-ahead-calibrate --what=prediction_shrinkage --policy_path=<checkpoint> \\
+        --dataset_repo_id=local/conveyor_ahead --dataset_root=data/conveyor_ahead
+
+tau_u and prediction_shrinkage read training frames only: the episodes of ``dataset_episodes``, else those of
+the checkpoint's ``train_config.json`` (what ``lerobot-train`` trained it on, so episodes held out there stay
+out), else all. prediction_shrinkage fits, for every rollout step ``k`` (no halting), the factor ``alpha_k`` in
+[0, 1] that minimizes the squared error of ``v_t + alpha_k (v^_{t+k} - v_t)`` against the true ``v_{t+k}`` over
+the selected tokens: ``alpha_k = sum <v^ - v_t, v_{t+k} - v_t> / sum |v^ - v_t|^2`` (clipped), the predictions
+taken without any shrinkage; the record also gives the fitted frames' errors of persistence, the raw and the
+shrunk prediction per k.
 
 tau_flow is measured under the deployment camera's noise. Simulated renders have none, so for the sim
 scenes the default ``camera_noise_std=0`` measures what the policy will see there (the residual of the
@@ -35,7 +46,7 @@ CALIBRATION_FILE = "calibration.json"
 
 @dataclass
 class CalibrateConfig:
-    what: str = "tau_flow"  # tau_flow | tau_u
+    what: str = "tau_flow"  # tau_flow | tau_u | prediction_shrinkage
     policy_path: str | None = None  # checkpoint folder to update (required for tau_u)
     # tau_flow
     env_type: str = "dyn_conveyor"
@@ -47,6 +58,7 @@ class CalibrateConfig:
     # tau_u
     dataset_repo_id: str | None = None
     dataset_root: str | None = None
+    dataset_episodes: list[int] | None = None  # training episodes (default: the checkpoint's train_config.json)
     samples: int = 512
     batch_size: int = 32
     percentile: float | None = None  # default: 99 for tau_flow, 90 for tau_u (paper)
@@ -88,19 +100,109 @@ def static_scene_speeds(cfg: CalibrateConfig) -> np.ndarray:
     return np.concatenate(speeds)
 
 
-def training_uncertainty(cfg: CalibrateConfig) -> np.ndarray:
-    """All ``u_k`` (k = 1..K_max, no halting) of the world model over sampled training frames."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+def training_episodes(cfg: CalibrateConfig) -> list[int] | None:
+    """The episodes calibration may read: ``dataset_episodes``, else the checkpoint's training episodes
+    (``train_config.json`` next to it, as ``lerobot-train`` saves it), else None (all)."""
+    if cfg.dataset_episodes is not None:
+        if not cfg.dataset_episodes:
+            raise CalibrationError("--dataset_episodes is empty: list the training episodes, or leave it unset")
+        return [int(e) for e in cfg.dataset_episodes]
+    train_config = Path(cfg.policy_path or "") / "train_config.json"
+    if cfg.policy_path and train_config.is_file():
+        episodes = json.loads(train_config.read_text()).get("dataset", {}).get("episodes")
+        return None if episodes is None else [int(e) for e in episodes]
+    return None
+
+
+def load_token_dataset(cfg: CalibrateConfig, what: str):
+    """The trained policy at ``policy_path`` and the token-cached dataset's training episodes."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
 
     from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS, AheadPolicy
-    from lerobot_ahead.policies.ahead.saliency import gather_tokens
 
     if not cfg.policy_path or not cfg.dataset_repo_id:
-        raise CalibrationError("--what=tau_u needs --policy_path=<trained ahead checkpoint> and --dataset_repo_id")
+        raise CalibrationError(f"--what={what} needs --policy_path=<trained ahead checkpoint> and --dataset_repo_id")
     policy = AheadPolicy.from_pretrained(cfg.policy_path).eval()
-    dataset = LeRobotDataset(cfg.dataset_repo_id, root=cfg.dataset_root)
-    if OBS_VLA_TOKENS not in dataset.meta.features:
+    meta = LeRobotDatasetMetadata(cfg.dataset_repo_id, root=cfg.dataset_root)
+    if OBS_VLA_TOKENS not in meta.features:
         raise CalibrationError(f"{cfg.dataset_repo_id} has no {OBS_VLA_TOKENS}: run lerobot-ahead-cache-tokens first")
+    episodes = training_episodes(cfg)
+    bad = [e for e in episodes or [] if not 0 <= e < meta.total_episodes]
+    if bad:
+        raise CalibrationError(f"episodes {bad} are not in {cfg.dataset_repo_id} (0..{meta.total_episodes - 1})")
+    return policy, LeRobotDataset(cfg.dataset_repo_id, root=cfg.dataset_root, episodes=episodes, download_videos=False)
+
+
+def fit_prediction_shrinkage(cfg: CalibrateConfig) -> tuple[list[float], dict]:
+    """Per-step factors ``alpha_k`` (module docstring) over ``samples`` training frames, and the fit's record."""
+    from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
+    from lerobot_ahead.policies.ahead.saliency import gather_tokens
+
+    policy, dataset = load_token_dataset(cfg, "prediction_shrinkage")
+    policy.config.prediction_shrinkage = None  # fit on the raw predictions
+    model, backbone, k_max = policy.model, policy.backbone, policy.config.k_max
+    stride = policy.config.rollout_stride
+    n, d = backbone.grid.num_patches, backbone.token_dim
+    table = dataset.hf_dataset.with_format("numpy")
+    columns = table.select_columns(["episode_index", "frame_index"])[:]
+    episode, frame = np.asarray(columns["episode_index"]).ravel(), np.asarray(columns["frame_index"]).ravel()
+    starts = []  # rows t whose episode holds t + k_max * stride, t >= 2 (motion from three frames)
+    for e in np.unique(episode):
+        rows = np.flatnonzero(episode == e)
+        rows = rows[np.argsort(frame[rows], kind="stable")]
+        starts += [rows[i] for i in range(2, len(rows) - k_max * stride)]
+    if not starts:
+        raise CalibrationError(f"no episode of {cfg.dataset_repo_id} is longer than k_max * rollout_stride + 2 frames")
+    chosen = np.random.default_rng(0).choice(np.asarray(starts), size=min(cfg.samples, len(starts)), replace=False)
+    keys = [OBS_VLA_TOKENS, policy.velocity_key, policy.acceleration_key, "task_index"]
+    tasks = dataset.meta.tasks
+    # per k: sum <d, D>, sum |d|^2, sum |D|^2 with d = v^ - v_t, D = v_{t+k} - v_t, over selected token values
+    cross, predicted_sq, change_sq, count = np.zeros(k_max), np.zeros(k_max), np.zeros(k_max), np.zeros(k_max)
+    generator = torch.Generator().manual_seed(0)
+
+    def grid(rows: np.ndarray, key: str, width: int) -> torch.Tensor:
+        values = np.stack(table.select_columns([key])[rows.tolist()][key]).astype(np.float32)
+        return torch.from_numpy(values).view(len(rows), n, width)
+
+    for start in tqdm(range(0, len(chosen), cfg.batch_size), desc="prediction shrinkage"):
+        rows = np.sort(chosen[start : start + cfg.batch_size])
+        task_index = np.asarray(table.select_columns(["task_index"])[rows.tolist()]["task_index"]).ravel()
+        instruction = backbone.encode_instruction([str(tasks.iloc[int(i)].name) for i in task_index])
+        tokens = grid(rows, keys[0], d)
+        velocity, acceleration = grid(rows, keys[1], 2), grid(rows, keys[2], 2)
+        with torch.no_grad():
+            predicted, current, selection = model.aligned_rollout(
+                tokens, velocity, acceleration, instruction, k_max, generator
+            )
+        mask = selection.keep[..., None].double()
+        for k in range(k_max):
+            future = gather_tokens(grid(rows + (k + 1) * stride, keys[0], d), selection.index)
+            change = (future - current).double() * mask
+            step = (predicted[:, k] - current).double() * mask
+            cross[k] += float((step * change).sum())
+            predicted_sq[k] += float(step.pow(2).sum())
+            change_sq[k] += float(change.pow(2).sum())
+            count[k] += float(mask.sum()) * d
+    alpha = np.clip(cross / np.maximum(predicted_sq, 1e-12), 0.0, 1.0)
+    raw = change_sq - 2 * cross + predicted_sq
+    shrunk = change_sq - 2 * alpha * cross + alpha**2 * predicted_sq
+    record = {
+        "value": [float(a) for a in alpha],
+        "fitted_frames": len(chosen),
+        "rollout_stride": stride,
+        "mse_persistence": (change_sq / count).tolist(),
+        "mse_prediction": (raw / count).tolist(),
+        "mse_shrunk": (shrunk / count).tolist(),
+    }
+    return [float(a) for a in alpha], record
+
+
+def training_uncertainty(cfg: CalibrateConfig) -> np.ndarray:
+    """All ``u_k`` (k = 1..K_max, no halting) of the world model over sampled training frames."""
+    from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
+    from lerobot_ahead.policies.ahead.saliency import gather_tokens
+
+    policy, dataset = load_token_dataset(cfg, "tau_u")
     rng = np.random.default_rng(0)
     indices = rng.choice(len(dataset), size=min(cfg.samples, len(dataset)), replace=False)
     model, backbone = policy.model, policy.backbone
@@ -129,7 +231,7 @@ def training_uncertainty(cfg: CalibrateConfig) -> np.ndarray:
     return np.concatenate(values)
 
 
-def write_into_checkpoint(policy_path: str, field_name: str, value: float, record: dict) -> None:
+def write_into_checkpoint(policy_path: str, field_name: str, value: float | list[float], record: dict) -> None:
     folder = Path(policy_path)
     config_file = folder / "config.json"
     if not config_file.exists():
@@ -155,16 +257,26 @@ def calibrate(cfg: CalibrateConfig) -> dict:
     elif cfg.what == "tau_u":
         values, percentile = training_uncertainty(cfg), cfg.percentile or 90.0
         source = {"dataset_repo_id": cfg.dataset_repo_id, "dataset_root": cfg.dataset_root, "samples": cfg.samples}
+    elif cfg.what == "prediction_shrinkage":
+        factors, record = fit_prediction_shrinkage(cfg)
+        record |= {"dataset_repo_id": cfg.dataset_repo_id, "dataset_root": cfg.dataset_root}
+        record["episodes"] = training_episodes(cfg) or "all"
+        return finish(cfg, factors, record)
     else:
-        raise CalibrationError(f"--what={cfg.what!r}: choose tau_flow or tau_u")
+        raise CalibrationError(f"--what={cfg.what!r}: choose tau_flow, tau_u or prediction_shrinkage")
     value = float(np.percentile(values, percentile))
     record = {"value": value, "percentile": percentile, "n_values": int(values.size), **source}
+    logging.info("%s = %.6g (%gth percentile of %d values)", cfg.what, value, percentile, values.size)
+    return finish(cfg, value, record)
+
+
+def finish(cfg: CalibrateConfig, value: float | list[float], record: dict) -> dict:
+    """Write ``value`` into the checkpoint (with ``policy_path``) and ``record`` to ``out``; print the record."""
     if cfg.policy_path:
         write_into_checkpoint(cfg.policy_path, cfg.what, value, record)
     if cfg.out:
         Path(cfg.out).parent.mkdir(parents=True, exist_ok=True)
         Path(cfg.out).write_text(json.dumps({cfg.what: record}, indent=2))
-    logging.info("%s = %.6g (%gth percentile of %d values)", cfg.what, value, percentile, values.size)
     print(json.dumps({cfg.what: record}, indent=2))
     return record
 

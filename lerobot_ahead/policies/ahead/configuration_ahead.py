@@ -87,6 +87,12 @@ class AheadConfig(PreTrainedConfig):
         ``robot_patches``), so a VLA that reads the object relative to its hand in the image is not shown a
         hand the world model moved as the demonstrations' arm would have (docs/ahead.md, "Flow from the previous
         latent").
+    prediction_shrinkage: None (the default, the paper's prediction). K_max factors ``alpha_k`` in [0, 1] (our
+        addition, fitted after training on training frames by ``lerobot-ahead-calibrate --what=prediction_shrinkage``
+        and written into the checkpoint): the selected tokens a rollout of ``k`` steps predicts are spliced as
+        ``v_t + alpha_k (v^_{t+k} - v_t)``, the least-squares blend of the prediction with persistence at that
+        horizon (``AheadWorldModel.shrink_towards_current``; docs/ahead.md, "Shrinkage towards persistence").
+        Training never applies it.
     execution_mode: ``retarget`` (re-query every step, execute the first action), ``open_loop``
         (execute the whole chunk), ``chunked_replan`` (execute the chunk, re-query at its end).
     fps: control rate of the data and the env.
@@ -181,6 +187,7 @@ class AheadConfig(PreTrainedConfig):
     alignment_hidden: int = 256
     decoder_difference: bool = False
     keep_hand_tokens_radius: int | None = None
+    prediction_shrinkage: list[float] | None = None
     alignment_target: str = "current_state"
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
@@ -232,6 +239,18 @@ class AheadConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.keep_hand_tokens_radius={self.keep_hand_tokens_radius} must be >= 0 (or null: splice all)"
             )
+        if self.prediction_shrinkage is not None:
+            factors = list(self.prediction_shrinkage)
+            if len(factors) != self.k_max or not all(0.0 <= a <= 1.0 for a in factors):
+                raise ValueError(
+                    f"--policy.prediction_shrinkage={factors} must be k_max={self.k_max} factors in [0, 1] (one per "
+                    "rollout step; lerobot-ahead-calibrate --what=prediction_shrinkage fits them), or null for none"
+                )
+            if self.fixed_horizon is not None and self.fixed_horizon > self.k_max:
+                raise ValueError(
+                    f"--policy.fixed_horizon={self.fixed_horizon} is beyond the {self.k_max} steps "
+                    "--policy.prediction_shrinkage has factors for: recalibrate with that k_max, or set it to null"
+                )
         if self.flow_source_noise < 0:
             raise ValueError(f"--policy.flow_source_noise={self.flow_source_noise} must be >= 0")
         if self.fixed_horizon is not None and self.fixed_horizon < 1:

@@ -247,7 +247,9 @@ class AheadWorldModel(nn.Module):
         )
         final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
         current = gather_tokens(tokens, index)
-        predicted = self.alignment(self.decode_tokens(final, z, current, index))
+        predicted = self.shrink_towards_current(
+            self.alignment(self.decode_tokens(final, z, current, index)), current, horizon
+        )
         spliced = keep if keep_current is None else keep & ~keep_current.gather(1, index)
         return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
 
@@ -265,6 +267,54 @@ class AheadWorldModel(nn.Module):
         current = gather_tokens(tokens, index)
         decoded = [self.decode_tokens(means[:, k], z, current, index) for k in range(means.shape[1])]
         return torch.stack(decoded, 1), selection
+
+    @torch.no_grad()
+    def aligned_rollout(
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        instruction: InstructionEmbedding,
+        horizon: int,
+        generator: torch.Generator | None = None,
+    ) -> tuple[Tensor, Tensor, SelectedTokens]:
+        """What :meth:`predict` would splice at every step 1..horizon of one rollout without halting.
+
+        Returns the selected tokens decoded, aligned and shrunk ``(B, horizon, S, d)``, the current selected tokens
+        ``(B, S, d)`` and the selection. Step ``k`` equals ``predict(..., fixed_horizon=k)`` with the same generator
+        state: both run the same rollout, whose first ``k`` steps do not depend on ``horizon``.
+        """
+        enriched, _, selection = self.select(tokens, velocity, acceleration, instruction)
+        index, keep = selection.index, selection.keep
+        z = self.encoder(gather_tokens(enriched, index), index, keep)
+        means, _, _ = self.rollout_latents(
+            z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None, generator
+        )
+        current = gather_tokens(tokens, index)
+        steps = torch.arange(1, means.shape[1] + 1, device=z.device)
+        predicted = [
+            self.shrink_towards_current(
+                self.alignment(self.decode_tokens(means[:, k - 1], z, current, index)),
+                current,
+                steps[k - 1].expand(z.shape[0]),
+            )
+            for k in range(1, means.shape[1] + 1)
+        ]
+        return torch.stack(predicted, 1), current, selection
+
+    def shrink_towards_current(self, predicted: Tensor, current: Tensor, horizon: Tensor) -> Tensor:
+        """``v_t + alpha_K (predicted - v_t)`` per sample, ``alpha_K`` = ``config.prediction_shrinkage[K - 1]`` at its
+        horizon ``horizon (B,)``; the prediction unchanged when no shrinkage is calibrated (the paper's).
+
+        The least-squares blend of the prediction with persistence (``lerobot-ahead-calibrate
+        --what=prediction_shrinkage`` fits ``alpha_k`` on training frames): where the predicted change of the
+        selected tokens is partly noise, a share of it is closer to the true future than all of it or none.
+        """
+        factors = self.config.prediction_shrinkage
+        if factors is None:
+            return predicted
+        alpha = torch.tensor(factors, dtype=predicted.dtype, device=predicted.device)[horizon - 1]
+        return current + alpha[:, None, None] * (predicted - current)
 
     # ----- training -----
     def world_model_losses(
