@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/ahead_prediction.py --policy.path PATH \\
         --dataset.repo_id local/conveyor_ahead --dataset.root data/conveyor_ahead --episodes 3 7 11 \\
-        [--k-max 10] [--frames-per-episode 20] [--seed 0] [--batch-size 32] [--device cpu] \\
+        [--k-max 10] [--frames-per-episode 0] [--seed 0] [--batch-size 32] [--device cpu] \\
         [--per-sample] [--out docs/benchmarks/ahead_prediction.json]
 
 Paper: Section 4.2 (the world model predicts ``v_{t+k}`` in the VLA's token space) and Appendix A
@@ -12,10 +12,10 @@ baseline at every ``k <= 5``.
 Input: an AHEAD checkpoint and a token-cached (``lerobot-ahead-cache-tokens``) and motion-enriched
 (``lerobot-ahead-enrich-motion``) LeRobotDataset. ``--episodes`` are the held-out episodes: the caller
 guarantees that the checkpoint was not trained on them (nothing here can check that). Per episode,
-``--frames-per-episode`` evenly spaced frames ``t`` with ``2 <= t`` (acceleration valid) and
-``t + k_max * s`` inside the episode, where ``s`` is the checkpoint's ``rollout_stride`` (frames per
-rollout step, 1 in the paper: step ``k`` is compared with frame ``t + k * s``). For each sample, from
-``v_t``, ``V_t``, ``A_t`` and the frame's task:
+every frame ``t`` (``--frames-per-episode 0``, the default) or that many evenly spaced ones, with
+``2 <= t`` (acceleration valid) and ``t + k_max * s`` inside the episode, where ``s`` is the checkpoint's
+``rollout_stride`` (frames per rollout step, 1 in the paper: step ``k`` is compared with frame
+``t + k * s``). For each sample, from ``v_t``, ``V_t``, ``A_t`` and the frame's task:
 
 * **AHEAD**: one world-model rollout to ``k_max`` without halting (``rollout_latents`` with
   ``tau_u=None``, the checkpoint's ``n_samples``); each step's sample-mean latent is decoded, aligned
@@ -38,7 +38,9 @@ a sample with an empty selection is left out of (a)); (b) ``changed``: the token
 (c) ``full``: the whole grid. Reported per ``k``: mean ± standard error (sample std / sqrt(n)) over
 the samples, ``n``, the fraction of samples where AHEAD's error is strictly below persistence's, and
 the paired difference persistence - AHEAD (mean ± SE). PASS/FAIL: mean AHEAD < mean persistence on
-metric (a) at every ``k <= min(5, k_max)``.
+metric (a) at every ``k <= min(5, k_max)``. Also reported, because AHEAD's gain is concentrated where the
+scene moves most (the reach: measured 2026-12-23, docs/ahead.md): metric (a)'s paired difference by episode
+phase (the eligible range cut in five; each sample's ``phase`` is in the JSON).
 
 The world model's random draws come from one generator seeded with ``--seed``; samples are batched
 per episode (``--batch-size``), so results depend on the seed and the batching. Output: a table on
@@ -67,6 +69,7 @@ from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
 DEFAULT_OUT = "docs/benchmarks/ahead_prediction.json"
 CHANGE_THRESHOLD = 0.05
 CRITERION_K = 5
+PHASE_BINS = 5
 METRICS = ("selected", "changed", "full")
 METHODS = ("ahead", "persistence", "flow_shift")
 METRIC_LABELS = {
@@ -146,10 +149,13 @@ def load_policy(path: str, device: str | None):
 
 
 def sample_frames(length: int, k_max: int, count: int) -> list[int]:
-    """``count`` evenly spaced frame indices ``t`` with ``2 <= t`` and ``t + k_max <= length - 1``."""
+    """``count`` evenly spaced frame indices ``t`` with ``2 <= t`` and ``t + k_max <= length - 1`` (all such
+    frames when ``count`` is 0)."""
     first, last = 2, length - 1 - k_max
     if last < first:
         return []
+    if count == 0:
+        return list(range(first, last + 1))
     spaced = np.rint(np.linspace(first, last, min(count, last - first + 1))).astype(int)
     return sorted({int(t) for t in spaced})
 
@@ -221,6 +227,28 @@ def summarize(errors: dict[str, dict[str, np.ndarray]], k_max: int) -> list[dict
             record[metric] = entry
         per_k.append(record)
     return per_k
+
+
+def by_phase(errors: dict[str, dict[str, np.ndarray]], samples: list[dict], bins: int = PHASE_BINS) -> list[dict]:
+    """Metric (a)'s paired difference persistence - AHEAD (mean ± SE per ``k``) by where the frame lies in its
+    episode (``bins`` equal parts of the eligible range): AHEAD's gain is not spread evenly over an episode, so
+    a handful of evenly spaced frames per episode weighs its phases very differently from all frames."""
+    phase = np.array([s["phase"] for s in samples])
+    which = np.minimum((phase * bins).astype(int), bins - 1)
+    ahead, persistence = errors["selected"]["ahead"], errors["selected"]["persistence"]
+    rows = []
+    for b in range(bins):
+        mask = which == b
+        difference = persistence[mask] - ahead[mask]  # (n, k_max)
+        rows.append(
+            {
+                "phase": [b / bins, (b + 1) / bins],
+                "n": int(mask.sum()),
+                "persistence": [_summary(persistence[mask][:, k]) for k in range(persistence.shape[1])],
+                "persistence_minus_ahead": [_summary(difference[:, k]) for k in range(difference.shape[1])],
+            }
+        )
+    return rows
 
 
 def criterion(per_k: list[dict]) -> dict:
@@ -312,8 +340,10 @@ def evaluate(
             for metric in METRICS:
                 for method in METHODS:
                     errors[metric][method].append(np.stack(per_sample[metric][method], 1))  # (b, k_max)
+            last = len(rows) - 1 - k_max * stride  # the episode's last eligible t
             for j, t in enumerate(batch_t):
                 record = {"episode": int(episode), "frame_index": int(t), "task": task[j]}
+                record["phase"] = round((int(t) - 2) / (last - 1), 4)  # [0, 1): where t lies in [2, last]
                 record["selected_tokens"] = int(selected[j].sum())
                 samples.append(record)
         log.info("episode %d: %d samples", episode, len(ts))
@@ -327,7 +357,7 @@ def run_benchmark(
     root: str | None,
     episodes: list[int],
     k_max: int = 10,
-    frames_per_episode: int = 20,
+    frames_per_episode: int = 0,
     seed: int = 0,
     out: str | Path = DEFAULT_OUT,
     batch_size: int = 32,
@@ -340,8 +370,10 @@ def run_benchmark(
         raise BenchmarkInputError("--episodes: give the held-out episode indices")
     if len(set(episodes)) != len(episodes):
         raise BenchmarkInputError(f"--episodes {episodes}: an episode is listed twice")
-    if k_max < 1 or frames_per_episode < 1 or batch_size < 1:
-        raise BenchmarkInputError("--k-max, --frames-per-episode and --batch-size must be >= 1")
+    if k_max < 1 or batch_size < 1:
+        raise BenchmarkInputError("--k-max and --batch-size must be >= 1")
+    if frames_per_episode < 0:
+        raise BenchmarkInputError("--frames-per-episode must be >= 1, or 0 for every eligible frame")
     t0 = time.perf_counter()
     policy = load_policy(policy_path, device)
     dataset = load_dataset(repo_id, root, episodes, policy)
@@ -371,7 +403,8 @@ def run_benchmark(
             "euler_steps": cfg.euler_steps,
             "halting": "none (rollout to k_max, tau_u ignored)",
             "change_threshold": CHANGE_THRESHOLD,
-            "frame_rule": "evenly spaced t with 2 <= t and t + k_max * rollout_stride inside the episode",
+            "frame_rule": "every t (frames_per_episode 0), else that many evenly spaced, with 2 <= t and "
+            "t + k_max * rollout_stride inside the episode",
             "rollout_stride": policy.config.rollout_stride,  # frames per step k
             "flow_shift": "forward splat to the rounded destination patch of V k dt + A (k dt)^2 / 2; "
             "larger displacement wins collisions; patches nothing lands on keep v_t",
@@ -399,6 +432,7 @@ def run_benchmark(
         "metrics": METRIC_LABELS,
         "per_k": per_k,
         "criterion": criterion(per_k),
+        "by_phase": by_phase(errors, samples),
         "samples": samples,
     }
     if per_sample:
@@ -450,6 +484,15 @@ def render_table(result: dict) -> str:
                 f"| {record['k']} | {_fmt(e['ahead'])} | {_fmt(e['persistence'])} | {_fmt(e['flow_shift'])} | "
                 f"{frac} | {e['n']} |"
             )
+    if "by_phase" in result:
+        ks = [k for k in (1, CRITERION_K, result["settings"]["k_max"]) if k <= result["settings"]["k_max"]]
+        ks = sorted(set(ks))
+        lines += ["", "(a) by episode phase: persistence - AHEAD (positive: AHEAD better), mean ± SE"]
+        lines.append("| phase | n | " + " | ".join(f"k = {k}" for k in ks) + " |")
+        lines.append("|---|---|" + "---|" * len(ks))
+        for row in result["by_phase"]:
+            cells = [_fmt(row["persistence_minus_ahead"][k - 1]) for k in ks]
+            lines.append(f"| {row['phase'][0]:.1f}-{row['phase'][1]:.1f} | {row['n']} | " + " | ".join(cells) + " |")
     crit = result["criterion"]
     verdict = "PASS" if crit["pass"] else f"FAIL (k = {crit['failing_ks']})"
     lines += ["", f"{verdict}: {crit['statement']}"]
@@ -500,7 +543,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
     parser.add_argument("--episodes", nargs="+", type=int, required=True, help="held-out episode indices")
     parser.add_argument("--k-max", type=int, default=10)
-    parser.add_argument("--frames-per-episode", type=int, default=20)
+    parser.add_argument("--frames-per-episode", type=int, default=0, help="0: every eligible frame")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--device", default="cpu")

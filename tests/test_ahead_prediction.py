@@ -161,6 +161,14 @@ def test_benchmark_writes_json_table_and_plot(policy_path, dataset_root, tmp_pat
             assert all(entry[m]["mean"] >= 0 and entry[m]["se"] >= 0 for m in ap.METHODS)
     crit = result["criterion"]
     assert crit["ks"] == [1, 2, 3] and crit["pass"] == (crit["failing_ks"] == [])
+    # by phase: (t - 2) / 11 over the 11 eligible frames 2..12, so t = 2, 5, 9, 12 -> bins 0, 1, 3, 4 of 5
+    assert [s["phase"] for s in result["samples"][:4]] == [0.0, round(3 / 11, 4), round(7 / 11, 4), round(10 / 11, 4)]
+    assert [row["n"] for row in result["by_phase"]] == [2, 2, 0, 2, 2]
+    first = result["by_phase"][0]["persistence_minus_ahead"][0]
+    in_bin = [s for s in result["samples"] if s["phase"] < 0.2]
+    expected = np.mean([e["persistence"][0] - e["ahead"][0] for e in (s["errors"]["selected"] for s in in_bin)])
+    assert first["mean"] == pytest.approx(expected, rel=1e-9) and first["n"] == 2
+    assert "by episode phase" in printed
 
     # frames: evenly spaced in [2, 16 - 1 - 3]; errors against the arrays the dataset was built from
     assert [s["frame_index"] for s in result["samples"]] == [2, 5, 9, 12] * 2
@@ -184,6 +192,12 @@ def test_benchmark_writes_json_table_and_plot(policy_path, dataset_root, tmp_pat
             assert errors["full"]["flow_shift"][k - 1] == pytest.approx(expected, rel=1e-9)
             if t + k < ROWS:
                 assert errors["full"]["flow_shift"][k - 1] < errors["full"]["persistence"][k - 1]
+
+
+def test_frames_per_episode_zero_takes_every_eligible_frame():
+    assert ap.sample_frames(16, 3, 0) == list(range(2, 13))
+    assert ap.sample_frames(16, 3, 4) == [2, 5, 9, 12]
+    assert ap.sample_frames(5, 3, 0) == []
 
 
 def test_a_strided_checkpoint_is_scored_against_frame_t_plus_k_times_stride(backbone_path, dataset_root, tmp_path):

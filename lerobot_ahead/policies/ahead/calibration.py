@@ -16,10 +16,12 @@ percentile of the rollout uncertainty u on the training set).
 tau_u and prediction_shrinkage read training frames only: the episodes of ``dataset_episodes``, else those of
 the checkpoint's ``train_config.json`` (what ``lerobot-train`` trained it on, so episodes held out there stay
 out), else all. prediction_shrinkage fits, for every rollout step ``k`` (no halting), the factor ``alpha_k`` in
-[0, 1] that minimizes the squared error of ``v_t + alpha_k (v^_{t+k} - v_t)`` against the true ``v_{t+k}`` over
-the selected tokens: ``alpha_k = sum <v^ - v_t, v_{t+k} - v_t> / sum |v^ - v_t|^2`` (clipped), the predictions
-taken without any shrinkage; the record also gives the fitted frames' errors of persistence, the raw and the
-shrunk prediction per k.
+[0, 1] that minimizes the squared error of ``v_t + alpha_k (v^_{t+k} - v_t)`` against the true ``v_{t+k}``,
+averaged over each frame's selected tokens and then over frames (every frame counts once, as in the prediction
+benchmark's metric (a); pooling all tokens would let the frames with the most selected tokens decide):
+``alpha_k = sum_f <v^ - v_t, v_{t+k} - v_t>_f / n_f / sum_f |v^ - v_t|^2_f / n_f`` (clipped), the predictions
+taken without any shrinkage; the record also gives the fitted frames' errors (same averaging) of persistence,
+the raw and the shrunk prediction per k.
 
 tau_flow is measured under the deployment camera's noise. Simulated renders have none, so for the sim
 scenes the default ``camera_noise_std=0`` measures what the policy will see there (the residual of the
@@ -156,8 +158,10 @@ def fit_prediction_shrinkage(cfg: CalibrateConfig) -> tuple[list[float], dict]:
     chosen = np.random.default_rng(0).choice(np.asarray(starts), size=min(cfg.samples, len(starts)), replace=False)
     keys = [OBS_VLA_TOKENS, policy.velocity_key, policy.acceleration_key, "task_index"]
     tasks = dataset.meta.tasks
-    # per k: sum <d, D>, sum |d|^2, sum |D|^2 with d = v^ - v_t, D = v_{t+k} - v_t, over selected token values
-    cross, predicted_sq, change_sq, count = np.zeros(k_max), np.zeros(k_max), np.zeros(k_max), np.zeros(k_max)
+    # per k: sums over frames of <d, D>, |d|^2, |D|^2 (d = v^ - v_t, D = v_{t+k} - v_t), each frame's taken over its
+    # selected token values and divided by their number, so that every frame weighs the same
+    cross, predicted_sq, change_sq = np.zeros(k_max), np.zeros(k_max), np.zeros(k_max)
+    frames_used = 0
     generator = torch.Generator().manual_seed(0)
 
     def grid(rows: np.ndarray, key: str, width: int) -> torch.Tensor:
@@ -175,24 +179,29 @@ def fit_prediction_shrinkage(cfg: CalibrateConfig) -> tuple[list[float], dict]:
                 tokens, velocity, acceleration, instruction, k_max, generator
             )
         mask = selection.keep[..., None].double()
+        values = mask.sum((1, 2)) * d  # (B,) selected token values per frame
+        weight = torch.where(values > 0, 1.0 / values.clamp(min=1), torch.zeros_like(values))
+        frames_used += int((values > 0).sum())
         for k in range(k_max):
             future = gather_tokens(grid(rows + (k + 1) * stride, keys[0], d), selection.index)
             change = (future - current).double() * mask
             step = (predicted[:, k] - current).double() * mask
-            cross[k] += float((step * change).sum())
-            predicted_sq[k] += float(step.pow(2).sum())
-            change_sq[k] += float(change.pow(2).sum())
-            count[k] += float(mask.sum()) * d
+            cross[k] += float(((step * change).sum((1, 2)) * weight).sum())
+            predicted_sq[k] += float((step.pow(2).sum((1, 2)) * weight).sum())
+            change_sq[k] += float((change.pow(2).sum((1, 2)) * weight).sum())
+    if frames_used == 0:
+        raise CalibrationError("no sampled frame has a selected token: the saliency selects nothing on this dataset")
     alpha = np.clip(cross / np.maximum(predicted_sq, 1e-12), 0.0, 1.0)
     raw = change_sq - 2 * cross + predicted_sq
     shrunk = change_sq - 2 * alpha * cross + alpha**2 * predicted_sq
     record = {
         "value": [float(a) for a in alpha],
-        "fitted_frames": len(chosen),
+        "fitted_frames": frames_used,
+        "weighting": "every frame once (mean over its selected tokens, then over frames)",
         "rollout_stride": stride,
-        "mse_persistence": (change_sq / count).tolist(),
-        "mse_prediction": (raw / count).tolist(),
-        "mse_shrunk": (shrunk / count).tolist(),
+        "mse_persistence": (change_sq / frames_used).tolist(),
+        "mse_prediction": (raw / frames_used).tolist(),
+        "mse_shrunk": (shrunk / frames_used).tolist(),
     }
     return [float(a) for a in alpha], record
 
