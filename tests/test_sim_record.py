@@ -252,3 +252,39 @@ def test_expert_labelled_policy_episodes_keep_the_experts_labels(tmp_path, tiny_
         SimRecordConfig(env=DynConveyorEnvConfig(), dataset=dataset, label_with_expert=True)
     with pytest.raises(ValueError, match="expert_execute_prob"):
         SimRecordConfig(env=DynConveyorEnvConfig(), dataset=dataset, expert_execute_prob=2.0)
+
+
+def test_holding_expert_stops_the_arm_while_the_cup_moves_on(tmp_path):
+    """--expert_hold_after_s: the expert's commands until a seeded random time, then the last one repeated."""
+    root = tmp_path / "hold"
+    cfg = SimRecordConfig(
+        env=DynConveyorEnvConfig(speed_cm_s=15.0, latency_ms=0.0, episode_length=60),
+        dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root)),
+        episodes=1,
+        seed=100,
+        keep_failed=True,
+        expert_hold_after_s=[0.5, 0.8],
+    )
+    record(cfg)
+    dataset = LeRobotDataset("local/test_sim_record", root=root)
+    actions = dataset.hf_dataset.with_format("numpy")["action"]
+    actions = np.stack(actions)
+    cup = np.stack(dataset.hf_dataset.with_format("numpy")["privileged.object_position"])
+    changes = np.flatnonzero(np.abs(np.diff(actions, axis=0)).max(1) > 0)
+    hold = int(changes[-1]) + 1  # the first held step
+    assert 15 <= hold <= 24  # 0.5-0.8 s at 30 Hz
+    np.testing.assert_array_equal(actions[hold:], np.repeat(actions[hold : hold + 1], len(actions) - hold, 0))
+    assert np.linalg.norm(cup[-1] - cup[hold]) > 0.05  # the belt carried the cup on (15 cm/s for over 1 s)
+    state = json.loads((root / STATE_FILE).read_text())
+    assert state["labelling"] == {"expert_hold_after_s": [0.5, 0.8]}
+    again = tmp_path / "again"  # the same seed holds at the same step
+    cfg.dataset = SimDatasetConfig(repo_id="local/test_sim_record", root=str(again))
+    record(cfg)
+    np.testing.assert_array_equal(
+        np.stack(LeRobotDataset("local/test_sim_record", root=again).hf_dataset.with_format("numpy")["action"]), actions
+    )
+    for bad in ([1.0], [2.0, 1.0], [-0.1, 1.0]):
+        with pytest.raises(ValueError, match="expert_hold_after_s"):
+            SimRecordConfig(
+                env=DynConveyorEnvConfig(), dataset=SimDatasetConfig(repo_id="local/x"), expert_hold_after_s=bad
+            )

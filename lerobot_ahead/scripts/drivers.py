@@ -69,6 +69,41 @@ class ExpertDriver(EpisodeDriver):
         return self.expert.execution_noise_scale(self.env)
 
 
+class HoldingExpertDriver(ExpertDriver):
+    """The expert until a per-episode time drawn uniformly from ``hold_after_s = (low, high)``, then the arm
+    holds: every later step repeats the expert's last command (its absolute TCP target and gripper), so the hand
+    settles there while the object moves on.
+
+    Why (our addition, not in the paper; docs/ahead.md, "Futures with the hand held"): a world model trained on
+    the expert's own futures learns where the expert's arm goes, and the frozen VLA, which reads the object
+    relative to its hand in the image, then reads the lead as a lag. Episodes whose hand stops at a random
+    point of its reach show the object's motion with the hand where it is, the picture the VLA needs. The time
+    is drawn from the episode's seed, so a recording is reproducible and resumable.
+    """
+
+    def __init__(self, env_cfg: DynamicSceneEnvConfig, hold_after_s: tuple[float, float]) -> None:
+        super().__init__(env_cfg)
+        self.hold_after_s = (float(hold_after_s[0]), float(hold_after_s[1]))
+        self._hold_step = 0
+        self._step = 0
+        self._held: np.ndarray | None = None
+
+    def reset(self, seed: int) -> tuple[dict, dict]:
+        low, high = self.hold_after_s
+        hold_s = np.random.default_rng([seed, 7]).uniform(low, high)
+        self._hold_step = int(np.rint(hold_s / self.env.control_dt))
+        self._step, self._held = 0, None
+        return super().reset(seed)
+
+    def act(self, observation: dict) -> np.ndarray:
+        if self._step >= self._hold_step and self._held is not None:
+            action = self._held
+        else:
+            action = self._held = np.asarray(super().act(observation)).copy()
+        self._step += 1
+        return action.copy()
+
+
 class PolicyDriver(EpisodeDriver):
     """A LeRobot policy checkpoint, fed like `lerobot-eval` feeds it."""
 
@@ -144,10 +179,14 @@ def make_driver(
     policy_cfg: Any | None,
     label_with_expert: bool = False,
     expert_execute_prob: float = 0.0,
+    expert_hold_after_s: tuple[float, float] | None = None,
 ) -> EpisodeDriver:
-    """The expert alone (no policy), the policy alone, or the policy labelled by the expert (DAgger)."""
+    """The expert alone (no policy; holding the arm from a random time with ``expert_hold_after_s``), the
+    policy alone, or the policy labelled by the expert (DAgger)."""
     if policy_cfg is None:
-        return ExpertDriver(env_cfg)
+        return (
+            ExpertDriver(env_cfg) if expert_hold_after_s is None else HoldingExpertDriver(env_cfg, expert_hold_after_s)
+        )
     if label_with_expert:
         return ExpertLabelledPolicyDriver(env_cfg, policy_cfg, expert_execute_prob)
     return PolicyDriver(env_cfg, policy_cfg)

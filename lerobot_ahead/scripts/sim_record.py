@@ -92,6 +92,9 @@ class SimRecordConfig:
         labels are the expert's whatever the policy does), as with ``--keep_failed=true``.
     expert_execute_prob: with ``label_with_expert``, the share of steps on which the env executes the
         expert's action instead of the policy's (DAgger's beta; 0: the policy alone drives).
+    expert_hold_after_s: ``[low, high]``: the expert drives until a time drawn uniformly from that range per
+        episode, then the arm holds its last command for the rest of the episode (futures of the moving object
+        with the hand held, for AHEAD's world model: ``HoldingExpertDriver``). None: the expert throughout.
     checkpoint_every: kept episodes between durable checkpoints (the dataset finalized and reopened):
         a recording killed outright loses at most these many episodes, recorded again on resume.
     """
@@ -109,6 +112,7 @@ class SimRecordConfig:
     action_noise_reach_s: float | None = None
     label_with_expert: bool = False
     expert_execute_prob: float = 0.0
+    expert_hold_after_s: list[float] | None = None
     checkpoint_every: int = 10
 
     def __post_init__(self) -> None:
@@ -140,6 +144,15 @@ class SimRecordConfig:
             raise ValueError(f"--expert_execute_prob={self.expert_execute_prob} must be in [0, 1]")
         if self.label_with_expert:
             self.keep_failed = True
+        if self.expert_hold_after_s is not None:
+            hold = list(self.expert_hold_after_s)
+            if len(hold) != 2 or not 0.0 <= hold[0] <= hold[1]:
+                raise ValueError(
+                    f"--expert_hold_after_s={hold} must be [low, high] seconds with 0 <= low <= high, e.g. "
+                    "'[0.3, 2.0]' (omit it: the expert drives the whole episode)"
+                )
+            if self.policy is not None:
+                raise ValueError("--expert_hold_after_s holds the expert's arm: it cannot be used with --policy.path")
         if self.action_noise_reach_s is not None and self.action_noise_reach_s < 0:
             raise ValueError(
                 f"--action_noise_reach_s={self.action_noise_reach_s} must be >= 0 (omit it: whole episode)"
@@ -198,6 +211,8 @@ class RecordingState:
         self.labelling = None  # the driver's own actions; DAgger: the expert's labels
         if cfg.label_with_expert:
             self.labelling = {"label_with_expert": True, "expert_execute_prob": cfg.expert_execute_prob}
+        if cfg.expert_hold_after_s is not None:
+            self.labelling = {"expert_hold_after_s": [float(v) for v in cfg.expert_hold_after_s]}
         self.next_attempt = 0
         self.kept = 0
         self.checkpoint: dict | None = None
@@ -234,7 +249,7 @@ class RecordingState:
             raise ValueError(
                 f"--resume with other labelling than the recording's: recorded {saved.get('labelling')}, requested "
                 f"{self.labelling} (None: the driver's own actions). Pass the same --label_with_expert/"
-                "--expert_execute_prob, or record a new dataset."
+                "--expert_execute_prob/--expert_hold_after_s, or record a new dataset."
             )
         self.next_attempt, self.kept = saved["next_attempt"], saved["kept"]
         self.checkpoint = saved.get("checkpoint")
@@ -380,7 +395,8 @@ def record(cfg: SimRecordConfig) -> Path:
 
 def _record(cfg: SimRecordConfig) -> Path:
     dataset, state = open_dataset(cfg)
-    driver = make_driver(cfg.env, cfg.policy, cfg.label_with_expert, cfg.expert_execute_prob)
+    hold = None if cfg.expert_hold_after_s is None else tuple(cfg.expert_hold_after_s)
+    driver = make_driver(cfg.env, cfg.policy, cfg.label_with_expert, cfg.expert_execute_prob, hold)
     max_attempts = cfg.max_attempts or 3 * cfg.episodes
     progress = tqdm(total=cfg.episodes, initial=state.kept, desc=f"recording {cfg.env.type}", unit="episode")
     since_checkpoint = 0
