@@ -235,20 +235,23 @@ def by_phase(errors: dict[str, dict[str, np.ndarray]], samples: list[dict], bins
     a handful of evenly spaced frames per episode weighs its phases very differently from all frames."""
     phase = np.array([s["phase"] for s in samples])
     which = np.minimum((phase * bins).astype(int), bins - 1)
-    ahead, persistence = errors["selected"]["ahead"], errors["selected"]["persistence"]
-    rows = []
-    for b in range(bins):
-        mask = which == b
-        difference = persistence[mask] - ahead[mask]  # (n, k_max)
-        rows.append(
-            {
-                "phase": [b / bins, (b + 1) / bins],
-                "n": int(mask.sum()),
-                "persistence": [_summary(persistence[mask][:, k]) for k in range(persistence.shape[1])],
-                "persistence_minus_ahead": [_summary(difference[:, k]) for k in range(difference.shape[1])],
-            }
-        )
-    return rows
+    return [{"phase": [b / bins, (b + 1) / bins], **_paired(errors, which == b)} for b in range(bins)]
+
+
+def first_frame(errors: dict[str, dict[str, np.ndarray]], samples: list[dict]) -> dict:
+    """The same for the samples at ``t = 2``, the first frame with motion features (velocity and acceleration
+    from three frames), where the world model has the least history."""
+    return _paired(errors, np.array([s["frame_index"] == 2 for s in samples], dtype=bool))
+
+
+def _paired(errors: dict[str, dict[str, np.ndarray]], mask: np.ndarray) -> dict:
+    ahead, persistence = errors["selected"]["ahead"][mask], errors["selected"]["persistence"][mask]
+    difference = persistence - ahead  # (n, k_max)
+    return {
+        "n": int(mask.sum()),
+        "persistence": [_summary(persistence[:, k]) for k in range(persistence.shape[1])],
+        "persistence_minus_ahead": [_summary(difference[:, k]) for k in range(difference.shape[1])],
+    }
 
 
 def criterion(per_k: list[dict]) -> dict:
@@ -433,6 +436,7 @@ def run_benchmark(
         "per_k": per_k,
         "criterion": criterion(per_k),
         "by_phase": by_phase(errors, samples),
+        "first_frame": first_frame(errors, samples),
         "samples": samples,
     }
     if per_sample:
@@ -493,6 +497,10 @@ def render_table(result: dict) -> str:
         for row in result["by_phase"]:
             cells = [_fmt(row["persistence_minus_ahead"][k - 1]) for k in ks]
             lines.append(f"| {row['phase'][0]:.1f}-{row['phase'][1]:.1f} | {row['n']} | " + " | ".join(cells) + " |")
+        first = result.get("first_frame")
+        if first and first["n"]:
+            cells = [_fmt(first["persistence_minus_ahead"][k - 1]) for k in ks]
+            lines.append(f"| t = 2 (first frame with motion) | {first['n']} | " + " | ".join(cells) + " |")
     crit = result["criterion"]
     verdict = "PASS" if crit["pass"] else f"FAIL (k = {crit['failing_ks']})"
     lines += ["", f"{verdict}: {crit['statement']}"]

@@ -169,6 +169,10 @@ def test_benchmark_writes_json_table_and_plot(policy_path, dataset_root, tmp_pat
     expected = np.mean([e["persistence"][0] - e["ahead"][0] for e in (s["errors"]["selected"] for s in in_bin)])
     assert first["mean"] == pytest.approx(expected, rel=1e-9) and first["n"] == 2
     assert "by episode phase" in printed
+    at_two = [s["errors"]["selected"] for s in result["samples"] if s["frame_index"] == 2]
+    assert result["first_frame"]["n"] == 2 and "t = 2 (first frame with motion)" in printed
+    expected = np.mean([e["persistence"][2] - e["ahead"][2] for e in at_two])
+    assert result["first_frame"]["persistence_minus_ahead"][2]["mean"] == pytest.approx(expected, rel=1e-9)
 
     # frames: evenly spaced in [2, 16 - 1 - 3]; errors against the arrays the dataset was built from
     assert [s["frame_index"] for s in result["samples"]] == [2, 5, 9, 12] * 2
