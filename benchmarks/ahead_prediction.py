@@ -489,8 +489,8 @@ def render_table(result: dict) -> str:
                 f"{frac} | {e['n']} |"
             )
     if "by_phase" in result:
-        ks = [k for k in (1, CRITERION_K, result["settings"]["k_max"]) if k <= result["settings"]["k_max"]]
-        ks = sorted(set(ks))
+        k_max = result["settings"]["k_max"]
+        ks = sorted({k for k in (1, CRITERION_K, k_max) if k <= k_max})
         lines += ["", "(a) by episode phase: persistence - AHEAD (positive: AHEAD better), mean ± SE"]
         lines.append("| phase | n | " + " | ".join(f"k = {k}" for k in ks) + " |")
         lines.append("|---|---|" + "---|" * len(ks))

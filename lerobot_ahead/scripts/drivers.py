@@ -96,12 +96,10 @@ class HoldingExpertDriver(ExpertDriver):
         return super().reset(seed)
 
     def act(self, observation: dict) -> np.ndarray:
-        if self._step >= self._hold_step and self._held is not None:
-            action = self._held
-        else:
-            action = self._held = np.asarray(super().act(observation)).copy()
+        if self._step < self._hold_step or self._held is None:
+            self._held = np.array(super().act(observation))  # a copy: the caller may change what it is given
         self._step += 1
-        return action.copy()
+        return self._held.copy()
 
 
 class PolicyDriver(EpisodeDriver):
@@ -184,9 +182,9 @@ def make_driver(
     """The expert alone (no policy; holding the arm from a random time with ``expert_hold_after_s``), the
     policy alone, or the policy labelled by the expert (DAgger)."""
     if policy_cfg is None:
-        return (
-            ExpertDriver(env_cfg) if expert_hold_after_s is None else HoldingExpertDriver(env_cfg, expert_hold_after_s)
-        )
+        if expert_hold_after_s is not None:
+            return HoldingExpertDriver(env_cfg, expert_hold_after_s)
+        return ExpertDriver(env_cfg)
     if label_with_expert:
         return ExpertLabelledPolicyDriver(env_cfg, policy_cfg, expert_execute_prob)
     return PolicyDriver(env_cfg, policy_cfg)
