@@ -1,10 +1,11 @@
 """Can one camera show how high the cup's support is? A small CNN's height error, supports shown or hidden.
 
-    .venv/bin/python benchmarks/support_height_readability.py [--env dyn_conveyor dyn_beam] [--train 1500] \\
+    .venv/bin/python benchmarks/support_height_readability.py [--env dyn_conveyor] [--train 1500] \\
         [--test 300] [--steps 800] [--out docs/benchmarks/support_height_readability.json]
 
-Paper: Appendix B randomizes the conveyor's belt height per episode, and this benchmark also draws the
-beam's; the frozen VLA (Section 3) sees them through one third-person camera whose pose is jittered per
+Paper: Appendix B randomizes the conveyor's belt height per episode (the beam's height was drawn as
+well until 2026-12-23 and is fixed now, as Appendix B has it; the JSON's `dyn_beam` rows are of that
+scene); the frozen VLA (Section 3) sees it through one third-person camera whose pose is jittered per
 episode. The embedded `minivla` read the height barely better than its mean on the old floating supports
 (docs/minivla.md, "What the camera cannot see"), and one centimetre of height error moves the cup it
 back-projects about 1.4 cm along the camera ray. The scenes now stand their supports on the table (the
@@ -32,7 +33,7 @@ import torch
 from torch import nn
 
 DEFAULT_OUT = Path("docs/benchmarks/support_height_readability.json")
-SUPPORT_SCENES = ("dyn_conveyor", "dyn_beam")  # the scenes whose support height is drawn per episode
+SUPPORT_SCENES = ("dyn_conveyor",)  # the scenes whose support height is drawn per episode
 CROP_HALF_PX = 24
 TRAIN_SEED_BASE, TEST_SEED_BASE = 300000, 400000
 

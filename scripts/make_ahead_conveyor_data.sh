@@ -3,7 +3,7 @@
 # the deployment domain), then the one-time encodings (Phase 1): motion features and the frozen VLA's
 # patch tokens.
 #   bash scripts/make_ahead_conveyor_data.sh record    # expert episodes (constant 5-25, 30, 40 cm/s; accelerate)
-#   bash scripts/make_ahead_conveyor_data.sh encode [BACKBONE=checkpoints/minivla_static]
+#   bash scripts/make_ahead_conveyor_data.sh encode [BACKBONE=checkpoints/minivla_static_2026_12_22]
 # Resumable: recordings continue where they stopped; the encoders skip finished outputs.
 # Training seeds only (0..49999); evaluation uses seeds >= 100000.
 set -euo pipefail
@@ -23,7 +23,7 @@ case "${1:-record}" in
       --operation.type=merge --operation.repo_ids="[${repo_ids%, }]" --operation.roots="[${roots%, }]"
     ;;
   encode)
-    backbone=${2:-checkpoints/minivla_static}
+    backbone=${2:-checkpoints/minivla_static_2026_12_22}
     if [ ! -d data/dyn_conveyor_ahead_motion ]; then
       .venv/bin/lerobot-ahead-enrich-motion --dataset.repo_id=local/dyn_conveyor_ahead --dataset.root=data/dyn_conveyor_ahead \
         --output.repo_id=local/dyn_conveyor_ahead_motion --output.root=data/dyn_conveyor_ahead_motion --executor.workers=2

@@ -5,7 +5,7 @@
 # initialization), 3. tau_u. A finished world-model stage (the config's output_dir) is reused: delete that
 # folder to retrain it; the alignment stage always reruns. Needs data/dyn_conveyor_ahead_tokens
 # (bash scripts/make_ahead_conveyor_data.sh record && ... encode) and the frozen VLA at
-# checkpoints/minivla_static. Writes checkpoints/ahead_conveyor.
+# checkpoints/minivla_static_2026_12_22. Writes checkpoints/ahead_conveyor.
 # The shipped checkpoint: bash scripts/train_ahead_conveyor.sh 1200 0 configs/ahead/world_model_conveyor_bridge.yaml
 set -euo pipefail
 cd "$(dirname "$0")/.."

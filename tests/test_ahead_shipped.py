@@ -19,7 +19,7 @@ BIN = Path(sys.executable).parent
 
 def test_the_shipped_checkpoint_is_small_calibrated_and_references_the_embedded_vla():
     config = json.loads((SHIPPED / "config.json").read_text())
-    assert config["type"] == "ahead" and config["backbone_path"] == "checkpoints/minivla_static"
+    assert config["type"] == "ahead" and config["backbone_path"] == "checkpoints/minivla_static_2026_12_22"
     assert (ROOT / config["backbone_path"] / "model.safetensors").is_file()
     assert config["tau_flow"] is not None and config["tau_u"] is not None
     assert config["keep_hand_tokens_radius"] == 2 and config["flow_source"] == "previous_latent"

@@ -18,11 +18,11 @@ def test_clamp_to_reach_keeps_the_radius_it_is_given():
 
 
 def test_a_slow_decelerating_cup_that_stops_just_out_of_the_moving_reach_is_grasped():
-    """Beam, 5 cm/s decelerating, seed 500066: the cup comes to rest 0.78 m from the base, short of the
+    """Beam, 5 cm/s decelerating, seed 500051: the cup comes to rest 0.765 m from the base, short of the
     meeting point and past the 0.76 m reach box for moving cups; the expert used to wait at the box's edge
-    until the episode ended."""
+    until the episode ended. (Seed 500066 was such an episode while the beam's height was drawn.)"""
     driver = ExpertDriver(DynBeamEnvConfig(speed_cm_s=5.0, regime="decelerate"))
-    observation, _ = driver.reset(500066)
+    observation, _ = driver.reset(500051)
     done, info = False, {}
     while not done:
         observation, _, terminated, truncated, info = driver.step(driver.act(observation))

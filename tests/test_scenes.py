@@ -226,11 +226,11 @@ def test_supports_stand_on_the_table_at_every_height(cfg_cls):
     ends of its height range (so their visible length is the height), and never touch anything."""
     import mujoco
 
-    from lerobot_ahead.envs.scenes.beam import BEAM_TOP_RANGE_M, POSTS
+    from lerobot_ahead.envs.scenes.beam import BEAM_TOP_M, POSTS
     from lerobot_ahead.envs.scenes.conveyor import BELT_HEIGHT_RANGE_M
     from lerobot_ahead.sim.scene_builder import TABLE_TOP_Z
 
-    heights = BELT_HEIGHT_RANGE_M if cfg_cls is DynConveyorEnvConfig else BEAM_TOP_RANGE_M
+    heights = BELT_HEIGHT_RANGE_M if cfg_cls is DynConveyorEnvConfig else (BEAM_TOP_M,)
     env = make(cfg_cls, speed_cm_s=0.0)
     env.reset(seed=3)
     scene, model, data = env.unwrapped.scene, env.unwrapped.model, env.unwrapped.data

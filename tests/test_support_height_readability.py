@@ -26,16 +26,29 @@ def test_hiding_the_supports_changes_only_the_support_pixels_and_keeps_the_heigh
 
 def test_the_benchmark_writes_a_row_per_scene_and_support(tmp_path):
     out = tmp_path / "readability.json"
-    readability.main(["--env", "dyn_beam", "--train", "6", "--test", "3", "--steps", "2", "--out", str(out)])
+    readability.main(["--env", "dyn_conveyor", "--train", "6", "--test", "3", "--steps", "2", "--out", str(out)])
     rows = json.loads(out.read_text())["results"]
-    assert [(r["env"], r["supports"]) for r in rows] == [("dyn_beam", "hidden"), ("dyn_beam", "shown")]
+    assert [(r["env"], r["supports"]) for r in rows] == [("dyn_conveyor", "hidden"), ("dyn_conveyor", "shown")]
     assert all(r["test_crops"] == 3 and np.isfinite(r["height_mae_cm"]) for r in rows)
     # a second run for one setting replaces its row and keeps the other
     readability.main(
-        ["--env", "dyn_beam", "--supports", "shown", "--train", "4", "--test", "2", "--steps", "1", "--out", str(out)]
+        [
+            "--env",
+            "dyn_conveyor",
+            "--supports",
+            "shown",
+            "--train",
+            "4",
+            "--test",
+            "2",
+            "--steps",
+            "1",
+            "--out",
+            str(out),
+        ]
     )
     rows = json.loads(out.read_text())["results"]
     assert [(r["env"], r["supports"], r["test_crops"]) for r in rows] == [
-        ("dyn_beam", "hidden", 3),
-        ("dyn_beam", "shown", 2),
+        ("dyn_conveyor", "hidden", 3),
+        ("dyn_conveyor", "shown", 2),
     ]

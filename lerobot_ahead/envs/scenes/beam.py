@@ -1,12 +1,13 @@
 """Beam + cup (`dyn_beam`).
 
 Paper: Appendix B "Beam + cup": a red cup slides along a horizontal beam at a randomized speed
-between 5 and 20 cm/s; the robot must grasp it from above. Randomized per episode: beam orientation
-(yaw within +-30 degrees of the robot's lateral axis), beam height and position, starting position.
-The cup rides a thin carriage that slides along the top of the beam. The beam stands on posts down
-to the table, so one camera sees how high it is (a small CNN read the height from the cup's
-surroundings to 0.3 cm with them, 1.5 cm without, where the mean height alone is 2.0 cm off:
-docs/minivla.md, "Supports that show their height").
+between 5 and 20 cm/s; the robot must grasp it from above. Randomized per episode, as Appendix B lists:
+beam orientation (yaw within +-30 degrees of the robot's lateral axis), beam position on the table, the
+cup's starting position. The beam's height is fixed (10 cm): Appendix B randomizes the conveyor's belt
+height but not the beam's. (Until 2026-12-23 the beam's top was also drawn from 6-14 cm; the embedded VLA
+read that height about 1 cm off from one camera and missed grasps on it: docs/minivla.md, "A beam at the
+paper's fixed height".) The cup rides a thin carriage that slides along the top of the beam. The beam
+stands on posts down to the table.
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ from lerobot_ahead.sim.motion_profile import Regime
 from lerobot_ahead.sim.scene_builder import OBJECT_COLLISION, VISUAL_ONLY, Prop, SceneBuilder
 
 BEAM_HALF_LENGTH_M = 0.6
-BEAM_TOP_RANGE_M = (0.06, 0.14)
+BEAM_TOP_M = 0.10  # the middle of the 6-14 cm range drawn until 2026-12-23
 BEAM_YAW_RANGE_RAD = (-math.radians(30), math.radians(30))
 CARRIAGE_HALF_THICKNESS_M = 0.004
 POSTS = 9  # 14 cm apart: one within 7 cm of the cup wherever it is
-POST_HALF_HEIGHT_M = 0.09  # reaches below the table top at every beam height
+POST_HALF_HEIGHT_M = 0.09  # reaches below the table top
 
 
 class BeamScene(CarriedCupScene):
@@ -54,8 +55,7 @@ class BeamScene(CarriedCupScene):
             f'<geom name="beam_geom" type="box" size="0.018 {BEAM_HALF_LENGTH_M} 0.015" '
             f'pos="0 0 {-2 * CARRIAGE_HALF_THICKNESS_M - 0.015}" rgba="0.62 0.64 0.68 1" {VISUAL_ONLY}/>'
         )
-        # posts from the beam down through the table top (which hides the rest): their visible length is the
-        # beam's height, which one camera sees no other way (module docstring)
+        # posts from the beam down through the table top (which hides the rest)
         post_z = -2 * CARRIAGE_HALF_THICKNESS_M - 0.03 - POST_HALF_HEIGHT_M
         beam += "".join(
             f'<geom name="beam_post_{i}" type="box" size="0.007 0.007 {POST_HALF_HEIGHT_M}" '
@@ -73,7 +73,7 @@ class BeamScene(CarriedCupScene):
 
     def sample_episode(self, rng: np.random.Generator, speed_m_s: float, regime: Regime) -> CarriedCupEpisode:
         direction = float(rng.choice([-1.0, 1.0]))
-        position = np.array([rng.uniform(0.45, 0.58), rng.uniform(-0.04, 0.04), rng.uniform(*BEAM_TOP_RANGE_M)])
+        position = np.array([rng.uniform(0.45, 0.58), rng.uniform(-0.04, 0.04), BEAM_TOP_M])
         return CarriedCupEpisode(
             track_position=position,
             track_yaw=float(rng.uniform(*BEAM_YAW_RANGE_RAD)),
