@@ -223,7 +223,7 @@ def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
 @pytest.mark.parametrize("cfg_cls", [DynConveyorEnvConfig, DynBeamEnvConfig])
 def test_supports_stand_on_the_table_at_every_height(cfg_cls):
     """The conveyor's housing and the beam's posts run from under the support down into the table at both
-    ends of its height range (so their visible length is the height), and never touch anything."""
+    ends of its height range (the beam: its one fixed height), and never touch anything."""
     import mujoco
 
     from lerobot_ahead.envs.scenes.beam import BEAM_TOP_M, POSTS

@@ -31,22 +31,8 @@ def test_the_benchmark_writes_a_row_per_scene_and_support(tmp_path):
     assert [(r["env"], r["supports"]) for r in rows] == [("dyn_conveyor", "hidden"), ("dyn_conveyor", "shown")]
     assert all(r["test_crops"] == 3 and np.isfinite(r["height_mae_cm"]) for r in rows)
     # a second run for one setting replaces its row and keeps the other
-    readability.main(
-        [
-            "--env",
-            "dyn_conveyor",
-            "--supports",
-            "shown",
-            "--train",
-            "4",
-            "--test",
-            "2",
-            "--steps",
-            "1",
-            "--out",
-            str(out),
-        ]
-    )
+    shown_only = ["--env", "dyn_conveyor", "--supports", "shown"]
+    readability.main([*shown_only, "--train", "4", "--test", "2", "--steps", "1", "--out", str(out)])
     rows = json.loads(out.read_text())["results"]
     assert [(r["env"], r["supports"], r["test_crops"]) for r in rows] == [
         ("dyn_conveyor", "hidden", 3),

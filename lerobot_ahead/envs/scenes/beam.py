@@ -5,8 +5,8 @@ between 5 and 20 cm/s; the robot must grasp it from above. Randomized per episod
 beam orientation (yaw within +-30 degrees of the robot's lateral axis), beam position on the table, the
 cup's starting position. The beam's height is fixed (10 cm): Appendix B randomizes the conveyor's belt
 height but not the beam's. (Until 2026-12-23 the beam's top was also drawn from 6-14 cm; the embedded VLA
-read that height about 1 cm off from one camera and missed grasps on it: docs/minivla.md, "A beam at the
-paper's fixed height".) The cup rides a thin carriage that slides along the top of the beam. The beam
+read that height about 1 cm off from one camera and missed grasps on it: docs/minivla.md, "The shipped
+checkpoint".) The cup rides a thin carriage that slides along the top of the beam. The beam
 stands on posts down to the table.
 """
 
