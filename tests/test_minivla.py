@@ -9,6 +9,7 @@ from lerobot_ahead.backbones import BackboneError
 from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
 from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
+from lerobot_ahead.policies.minivla.transformer import Attention
 
 IMAGE = "observation.images.front"
 TASK = "pick up the red cup from the conveyor belt"
@@ -660,3 +661,28 @@ def test_vote_difference_loss_ignores_a_common_image_shift(monkeypatch):
     assert logs["vote_object_l1_patches"] == pytest.approx(0.7, abs=1e-4)
     with pytest.raises(ValueError, match="vote_difference_loss_weight"):
         tiny_config(vote_difference_loss_weight=1.0)
+
+
+def test_attention_dropout_is_its_own_rate_and_defaults_to_dropout():
+    """attention_dropout (None: ``dropout``) reaches every attention of the encoder, decoder and object head; the
+    residual branches keep ``dropout``. Training with it at 0 drops only the attention maps' noise: two training
+    forwards then differ (residual dropout) and an eval forward is the same whatever the rates."""
+    rates = {
+        name: {m.dropout for m in MiniVLAPolicy(tiny_config(**kw)).modules() if isinstance(m, Attention)}
+        for name, kw in (("default", {}), ("zero", {"attention_dropout": 0.0}))
+    }
+    assert rates == {"default": {0.1}, "zero": {0.0}}
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(attention_dropout=0.0))
+    assert {m.p for m in policy.modules() if isinstance(m, torch.nn.Dropout)} == {0.1}
+    b = batch(n=2, seed=3)
+    pixels = policy.model.preprocess_images(b[IMAGE])
+    policy.train()
+    assert not torch.equal(policy.model.encode_patches(pixels), policy.model.encode_patches(pixels))
+    policy.eval()
+    reference = MiniVLAPolicy(tiny_config()).eval()
+    reference.load_state_dict(policy.state_dict())
+    assert torch.equal(reference.model.encode_patches(pixels), policy.model.encode_patches(pixels))
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match="attention_dropout"):
+            tiny_config(attention_dropout=bad)

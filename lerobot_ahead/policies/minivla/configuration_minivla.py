@@ -34,7 +34,12 @@ class MiniVLAConfig(PreTrainedConfig):
     chunk_size: actions decoded in parallel per query (OpenVLA-OFT: K = 8).
     n_action_steps: actions executed per query (1 = closed loop, re-query every step:
         the paper's "Retargeting VLA"; chunk_size = open-loop chunk execution).
-    dropout: in encoder and decoder during training.
+    dropout: in encoder and decoder during training (on each block's residual branches).
+    attention_dropout: dropout on the attention probabilities during training; None: ``dropout``. On CPU it
+        is a third of a training step: PyTorch draws a Bernoulli mask over every (B, heads, N, N) attention
+        map, 5M draws per encoder layer at batch 32 (measured on this 2-core machine, batch 32: 1.02 s per
+        step with it at 0.1, 0.66 s at 0; docs/minivla.md, "One hour from scratch"). The one-hour recipe
+        sets it to 0.
     object_position_key: a training-only target, the object's world position (written by
         ``lerobot-ahead-expose-privileged`` as ``observation.privileged.object_position``). When the
         training batch has it, an auxiliary head regresses it from the spatial-softmax keypoints of
@@ -169,6 +174,7 @@ class MiniVLAConfig(PreTrainedConfig):
     n_encoder_layers: int = 4
     n_decoder_layers: int = 2
     dropout: float = 0.1
+    attention_dropout: float | None = None
     object_position_key: str | None = "observation.privileged.object_position"
     object_position_loss_weight: float = 1.0
     object_position_relative: bool = False
@@ -225,6 +231,10 @@ class MiniVLAConfig(PreTrainedConfig):
                 f"--policy.patch_stem=conv downsamples by 16 (four stride-2 convolutions); "
                 f"--policy.patch_size={self.patch_size} needs --policy.patch_stem=linear"
             )
+        for name in ("dropout", "attention_dropout"):
+            value = getattr(self, name)
+            if value is not None and not 0.0 <= value < 1.0:
+                raise ValueError(f"--policy.{name}={value} must be in [0, 1)")
         if self.position_embedding not in ("sincos", "learned"):
             raise ValueError(f"--policy.position_embedding={self.position_embedding!r}: use 'sincos' or 'learned'")
         if self.state_dims is not None and (not self.state_dims or min(self.state_dims) < 0):

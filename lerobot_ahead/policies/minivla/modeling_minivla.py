@@ -28,7 +28,8 @@ OBJECT_TOKEN_SCALE = 10.0  # the object token reads the head's meters as decimet
 
 def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
     return nn.ModuleList(
-        Block(config.dim_model, config.n_heads, config.dim_feedforward, config.dropout, cross) for _ in range(n)
+        Block(config.dim_model, config.n_heads, config.dim_feedforward, config.dropout, cross, config.attention_dropout)
+        for _ in range(n)
     )
 
 
@@ -91,7 +92,14 @@ class ObjectAttentionHead(nn.Module):
         super().__init__()
         d = config.dim_model
         self.query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
-        self.attend = Block(d, config.n_heads, config.dim_feedforward, config.dropout, cross=True)
+        self.attend = Block(
+            d,
+            config.n_heads,
+            config.dim_feedforward,
+            config.dropout,
+            cross=True,
+            attention_dropout=config.attention_dropout,
+        )
         self.norm = nn.LayerNorm(d)
         self.out = nn.Linear(d, 3)
 
@@ -151,7 +159,14 @@ class ObjectVotingHead(nn.Module):
             self.height_reader = config.camera_height
             if self.height_reader == "attention":  # a learned query over all tokens (e.g. the belt's edges)
                 self.height_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
-                self.height_attend = Block(d, config.n_heads, config.dim_feedforward, config.dropout, cross=True)
+                self.height_attend = Block(
+                    d,
+                    config.n_heads,
+                    config.dim_feedforward,
+                    config.dropout,
+                    cross=True,
+                    attention_dropout=config.attention_dropout,
+                )
             self.register_buffer("tcp_mean", torch.zeros(3))
             self.register_buffer("tcp_std", torch.ones(3))
         else:

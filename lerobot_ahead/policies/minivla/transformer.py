@@ -33,10 +33,14 @@ class Attention(nn.Module):
 class Block(nn.Module):
     """Pre-norm block: self-attention, optional cross-attention to a memory, GELU MLP."""
 
-    def __init__(self, dim: int, heads: int, ff_dim: int, dropout: float, cross: bool) -> None:
+    def __init__(
+        self, dim: int, heads: int, ff_dim: int, dropout: float, cross: bool, attention_dropout: float | None = None
+    ) -> None:
+        """``attention_dropout`` drops attention probabilities (None: ``dropout``); ``dropout`` the residuals."""
         super().__init__()
-        self.norm1, self.self_attn = nn.LayerNorm(dim), Attention(dim, heads, dropout)
-        self.cross_attn = Attention(dim, heads, dropout) if cross else None
+        attention_dropout = dropout if attention_dropout is None else attention_dropout
+        self.norm1, self.self_attn = nn.LayerNorm(dim), Attention(dim, heads, attention_dropout)
+        self.cross_attn = Attention(dim, heads, attention_dropout) if cross else None
         self.norm2 = nn.LayerNorm(dim) if cross else None
         self.norm3 = nn.LayerNorm(dim)
         self.mlp = nn.Sequential(nn.Linear(dim, ff_dim), nn.GELU(), nn.Linear(ff_dim, dim))
