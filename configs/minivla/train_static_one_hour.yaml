@@ -2,8 +2,10 @@
 # Section 3; docs/minivla.md, "One hour from scratch"): the voting-head recipe of train_static_votes.yaml
 # (its comments say what each field does) on the four-scene static set with the beam at its fixed height,
 # with the height's own L1 five times heavier (as the fine-tunes of the shipped chain had it) and no dropout
-# on the attention maps, which on CPU cost more than a third of a step (1.02 s against 0.66 s at batch 32),
-# so 3300 steps fit where the chain before it needed 2400 + 900 + 900 in about an hour and a half.
+# on the attention maps, which on CPU cost a third of a step (1.02 s against 0.66 s at batch 32, model alone),
+# so 3300 steps fit in 63 min here where the chain before it took 2400 + 900 + 900 steps (46 + 51 + 22 min as they ran).
+# Measured 2026-12-23 (checkpoint 003300, validation seeds 200000..200049, 50 episodes a scene): beam 86%,
+# conveyor 100%, pole push 82%, rolling ball 84%; not shipped (the shipped chain: 90 / 98 / 98 / 100 there).
 # Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
 # Run:  lerobot-train --config_path=configs/minivla/train_static_one_hour.yaml
 # Resume an interrupted run with
