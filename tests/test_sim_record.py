@@ -4,16 +4,17 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_ahead.envs.configs import DynConveyorEnvConfig
 from lerobot_ahead.scripts.sim_record import STATE_FILE, SimDatasetConfig, SimRecordConfig, record
 
 
-def config(root, episodes, resume=False, **env):
+def config(root, episodes, resume=False, video=True, **env):
     return SimRecordConfig(
         env=DynConveyorEnvConfig(speed_cm_s=0.0, latency_ms=0.0, **env),
-        dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root)),
+        dataset=SimDatasetConfig(repo_id="local/test_sim_record", root=str(root), video=video),
         episodes=episodes,
         seed=100,
         resume=resume,
@@ -39,6 +40,18 @@ def test_records_resumes_and_reads_back(tmp_path):
     assert np.isfinite(dataset.hf_dataset["action"][0].numpy()).all()
     card = (root / "README.md").read_text()
     assert "dyn_conveyor" in card and "2 episodes" in card and "privileged.patch_flow" in card
+
+
+def test_image_frames_instead_of_video_read_back_as_recorded(tmp_path):
+    root = tmp_path / "ds"
+    record(config(root, 1, video=False))
+    record(config(root, 2, resume=True, video=False))  # resumes into the same image dataset
+    dataset = LeRobotDataset("local/test_sim_record", root=root)
+    assert dataset.meta.total_episodes == 2
+    assert dataset.meta.video_keys == [] and dataset.meta.image_keys == ["observation.images.front"]
+    frame = dataset[3]["observation.images.front"]
+    assert frame.shape == (3, 224, 224) and frame.dtype == torch.float32
+    assert 0.0 <= frame.min() < frame.max() <= 1.0  # a rendered scene, not a blank frame
 
 
 def test_resume_with_another_env_config_is_refused(tmp_path):

@@ -13,11 +13,11 @@ file it keeps in the dataset's ``meta/`` folder. The dataset is finalized every 
 episodes (and on Ctrl-C, SIGTERM or SIGHUP), so a recording killed outright resumes from its last
 checkpoint (:mod:`lerobot_ahead.scripts.recording_checkpoint`).
 
-Features written: ``observation.images.front`` (video), ``observation.state`` (12), ``action`` (5),
-``next.success``/``next.done``, and privileged ground truth under ``privileged.*`` (object position
-and velocity, the episode's speed, and with ``--env.ground_truth_flow=true`` the true optical flow
-pooled per 16x16 patch, flat (392,) = (14*14, 2) in px per frame from the previous frame, x right,
-y down). LeRobot's training batches keep only ``observation.*``/``action`` keys, so privileged
+Features written: ``observation.images.front`` (video; PNG frames with ``--dataset.video=false``),
+``observation.state`` (12), ``action`` (5), ``next.success``/``next.done``, and privileged ground truth under
+``privileged.*`` (object position and velocity, the episode's speed, and with ``--env.ground_truth_flow=true``
+the true optical flow pooled per 16x16 patch, flat (392,) = (14*14, 2) in px per frame from the previous
+frame, x right, y down). LeRobot's training batches keep only ``observation.*``/``action`` keys, so privileged
 features never reach a policy.
 """
 
@@ -172,11 +172,13 @@ class SimRecordConfig:
         return ["policy"]
 
 
-def dataset_features(cfg: DynamicSceneEnvConfig) -> dict:
+def dataset_features(cfg: DynamicSceneEnvConfig, video: bool = True) -> dict:
+    """The recording's features; the camera is a video stream, or PNG frames in the parquet with ``video=False``
+    (no video decoding when training: the data loader then needs no worker processes on a small CPU box)."""
     size = cfg.image_size
     features = {
         f"{OBS_IMAGES}.{CAMERA_KEY}": {
-            "dtype": "video",
+            "dtype": "video" if video else "image",
             "shape": (size, size, 3),
             "names": ["height", "width", "channels"],
         },
@@ -319,7 +321,7 @@ def create_dataset(cfg: SimRecordConfig, root: Path | None) -> tuple[LeRobotData
     dataset = LeRobotDataset.create(
         cfg.dataset.repo_id,
         fps=cfg.env.fps,
-        features=dataset_features(cfg.env),
+        features=dataset_features(cfg.env, video=cfg.dataset.video),
         root=root,
         robot_type="franka_panda_sim",
         use_videos=cfg.dataset.video,
