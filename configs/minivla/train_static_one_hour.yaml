@@ -1,11 +1,13 @@
-# The embedded VLA `minivla` in one run from scratch within the issue's hour on this 2-core machine (paper
-# Section 3; docs/minivla.md, "One hour from scratch"): the voting-head recipe of train_static_votes.yaml
-# (its comments say what each field does) on the four-scene static set with the beam at its fixed height,
-# with the height's own L1 five times heavier (as the fine-tunes of the shipped chain had it) and no dropout
-# on the attention maps, which on CPU cost a third of a step (1.02 s against 0.66 s at batch 32, model alone),
-# so 3300 steps fit in 63 min here where the chain before it took 2400 + 900 + 900 steps (46 + 51 + 22 min as they ran).
-# Measured 2026-12-23 (checkpoint 003300, validation seeds 200000..200049, 50 episodes a scene): beam 86%,
-# conveyor 100%, pole push 82%, rolling ball 84%; not shipped (the shipped chain: 90 / 98 / 98 / 100 there).
+# The embedded VLA `minivla` shipped in checkpoints/minivla_static: one run from scratch within the issue's
+# hour on this 2-core machine (paper Section 3; docs/minivla.md, "The shipped checkpoint"): the voting-head
+# recipe of train_static_votes.yaml (its comments say what each field does) on the four-scene static set with
+# the beam at its fixed height, with the height's own L1 five times heavier (as the fine-tunes of the chain
+# before it had it) and no dropout on the attention maps, which on CPU cost a third of a step (1.02 s against
+# 0.66 s at batch 32, model alone). 6000 steps took 61 min here (0.61 s/step, 2026-12-24, nothing else running).
+# Measured (checkpoint 006000, 158 ms latency): validation seeds 200000..200049 (50 a scene) beam 98%, conveyor
+# 98%, pole push 98%, rolling ball 96%; evaluation seeds 100000..100099 (100 a scene) beam 95%, conveyor 100%,
+# pole push 95%, rolling ball 91%. The same config at 3300 steps (--steps=3300 --policy.scheduler_decay_steps=3300)
+# reached 86 / 100 / 82 / 84% on the validation seeds and was not shipped.
 # Data: bash scripts/make_static_vla_votes_data.sh 200 150  (data/static_votes_4scenes_rel, 1400 episodes)
 # Run:  lerobot-train --config_path=configs/minivla/train_static_one_hour.yaml
 # Resume an interrupted run with
@@ -48,15 +50,15 @@ policy:
   reach_loss_weight: 2.0
   object_reach_loss_weight: 2.0
   scheduler_warmup_steps: 100
-  scheduler_decay_steps: 3300
+  scheduler_decay_steps: 6000
 output_dir: outputs/train/minivla_static_one_hour
 job_name: minivla_static_one_hour
-steps: 3300
+steps: 6000
 batch_size: 32
 num_workers: 2
 seed: 1010
 log_freq: 50
-save_freq: 550
+save_freq: 1000
 
 wandb:
   enable: false
