@@ -26,11 +26,14 @@ IMAGE_MEAN, IMAGE_STD = 0.5, 0.5
 OBJECT_TOKEN_SCALE = 10.0  # the object token reads the head's meters as decimeters (offsets of ~0.1-3 dm)
 
 
+def _block(config: MiniVLAConfig, cross: bool) -> Block:
+    """One transformer block at the config's width, heads, feed-forward size and dropout rates."""
+    c = config
+    return Block(c.dim_model, c.n_heads, c.dim_feedforward, c.dropout, cross, c.attention_dropout)
+
+
 def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
-    return nn.ModuleList(
-        Block(config.dim_model, config.n_heads, config.dim_feedforward, config.dropout, cross, config.attention_dropout)
-        for _ in range(n)
-    )
+    return nn.ModuleList(_block(config, cross) for _ in range(n))
 
 
 CONV_STEM_CHANNELS = (16, 32, 64, 128)
@@ -92,14 +95,7 @@ class ObjectAttentionHead(nn.Module):
         super().__init__()
         d = config.dim_model
         self.query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
-        self.attend = Block(
-            d,
-            config.n_heads,
-            config.dim_feedforward,
-            config.dropout,
-            cross=True,
-            attention_dropout=config.attention_dropout,
-        )
+        self.attend = _block(config, cross=True)
         self.norm = nn.LayerNorm(d)
         self.out = nn.Linear(d, 3)
 
@@ -159,14 +155,7 @@ class ObjectVotingHead(nn.Module):
             self.height_reader = config.camera_height
             if self.height_reader == "attention":  # a learned query over all tokens (e.g. the belt's edges)
                 self.height_query = nn.Parameter(torch.randn(1, 1, d) * 0.02)
-                self.height_attend = Block(
-                    d,
-                    config.n_heads,
-                    config.dim_feedforward,
-                    config.dropout,
-                    cross=True,
-                    attention_dropout=config.attention_dropout,
-                )
+                self.height_attend = _block(config, cross=True)
             self.register_buffer("tcp_mean", torch.zeros(3))
             self.register_buffer("tcp_std", torch.ones(3))
         else:
