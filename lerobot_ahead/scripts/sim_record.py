@@ -173,8 +173,8 @@ class SimRecordConfig:
 
 
 def dataset_features(cfg: DynamicSceneEnvConfig, video: bool = True) -> dict:
-    """The recording's features; the camera is a video stream, or PNG frames in the parquet with ``video=False``
-    (no video decoding when training: the data loader then needs no worker processes on a small CPU box)."""
+    """The recording's features; the camera is a video stream, or with ``video=False`` PNG frames in the parquet
+    (the exact pixels the driver saw; on this machine no faster to train from, docs/minivla.md)."""
     size = cfg.image_size
     features = {
         f"{OBS_IMAGES}.{CAMERA_KEY}": {

@@ -38,7 +38,7 @@ class MiniVLAConfig(PreTrainedConfig):
     attention_dropout: dropout on the attention probabilities during training; None: ``dropout``. On CPU it
         is a third of a training step: PyTorch draws a Bernoulli mask over every (B, heads, N, N) attention
         map, 5M draws per encoder layer at batch 32 (measured on this 2-core machine, batch 32: 1.02 s per
-        step with it at 0.1, 0.66 s at 0; docs/minivla.md, "One hour from scratch"). The one-hour recipe
+        step with it at 0.1, 0.66 s at 0; docs/minivla.md, "One hour from scratch, 3300 steps"). The one-hour recipe
         sets it to 0.
     object_position_key: a training-only target, the object's world position (written by
         ``lerobot-ahead-expose-privileged`` as ``observation.privileged.object_position``). When the

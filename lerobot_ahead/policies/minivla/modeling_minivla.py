@@ -28,8 +28,9 @@ OBJECT_TOKEN_SCALE = 10.0  # the object token reads the head's meters as decimet
 
 def _block(config: MiniVLAConfig, cross: bool) -> Block:
     """One transformer block at the config's width, heads, feed-forward size and dropout rates."""
-    c = config
-    return Block(c.dim_model, c.n_heads, c.dim_feedforward, c.dropout, cross, c.attention_dropout)
+    return Block(
+        config.dim_model, config.n_heads, config.dim_feedforward, config.dropout, cross, config.attention_dropout
+    )
 
 
 def _blocks(config: MiniVLAConfig, n: int, cross: bool) -> nn.ModuleList:
