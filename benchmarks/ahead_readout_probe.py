@@ -15,7 +15,10 @@ the *lead target*: the object at ``t+K`` (``K`` rollout steps, ``K * rollout_str
 in ``benchmarks/policy_success.py``, the ceiling docs/ahead.md measures). A fifth grid, a diagnostic of what the
 prediction does to the VLA's reading of its own hand: the unaligned prediction spliced everywhere but within
 ``--hand-radius`` patches of the TCP's patch (the TCP from the state, projected through the VLA's nominal
-camera, ``keypoint_camera_*``), where the current tokens stay. With that camera the probe also counts how
+camera, ``keypoint_camera_*``), where the current tokens stay. Two more grids bound what any world model of
+this architecture could give: the real future's tokens spliced at the selected positions (``S_t``, the
+current tokens elsewhere), and the same with the hand's patches kept current: a perfect prediction of the
+selected tokens, the target the world model trains towards. With that camera the probe also counts how
 often the object's patch now and ``K`` steps later is in the selected set ``S_t``: a prediction can only
 move the object to where ``S_t`` reaches (unselected tokens keep ``v_t``). The
 alignment stage trains towards the decoder's output on ``v_{t+K}`` with the state at ``t``; for a VLA that
@@ -34,7 +37,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-GRIDS = ("current", "real_future", "predicted_unaligned", "predicted_aligned", "predicted_hand_kept")
+GRIDS = (
+    "current",
+    "real_future",
+    "real_future_selected",
+    "real_future_selected_hand_kept",
+    "predicted_unaligned",
+    "predicted_aligned",
+    "predicted_hand_kept",
+)
 OBJECT_KEY = "privileged.object_position"
 COVERAGE = ("object_selected_now", "object_selected_later")
 
@@ -54,7 +65,7 @@ def patch_selected(selection, point: torch.Tensor, camera, cols: int) -> bool:
 
 
 def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dict[str, np.ndarray]:
-    """The object head's offset reading of the five grids of one dataset item (module docstring), and with the
+    """The object head's offset reading of the grids (``GRIDS``) of one dataset item (module docstring), and with the
     VLA's camera whether the object's patch at t and at t+K is selected (``object_selected_now/_later``)."""
     from lerobot_ahead.policies.ahead.decoder import splice
     from lerobot_ahead.policies.ahead.modeling_ahead import OBS_VLA_TOKENS
@@ -69,9 +80,12 @@ def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dic
     with torch.no_grad():
         decoded, selection = model.decoded_rollout(tokens[:1], velocity, acceleration, instruction, horizon)
         final = decoded[:, horizon - 1]
+        # what a perfect world model would splice: the real future's tokens at the selected positions
+        perfect = tokens[1:].gather(1, selection.index[..., None].expand(-1, -1, d))
         grids = {
             "current": tokens[:1],
             "real_future": tokens[1:],
+            "real_future_selected": splice(tokens[:1], perfect, selection.index, selection.keep),
             "predicted_unaligned": splice(tokens[:1], final, selection.index, selection.keep),
             "predicted_aligned": splice(tokens[:1], model.alignment(final), selection.index, selection.keep),
         }
@@ -79,6 +93,7 @@ def readings(policy, pre, item: dict, horizon: int, hand_radius: int = 2) -> dic
         if camera is not None:
             keep = hand_kept(selection, item["observation.state"][:3], camera, backbone.grid.cols, hand_radius)
             grids["predicted_hand_kept"] = splice(tokens[:1], final, selection.index, keep)
+            grids["real_future_selected_hand_kept"] = splice(tokens[:1], perfect, selection.index, keep)
             cols = backbone.grid.cols
             coverage = [patch_selected(selection, item[OBJECT_KEY][j], camera, cols) for j in (0, 1)]
         read = {name: backbone.policy.model.locate_object(grid, state)[0].numpy() for name, grid in grids.items()}
@@ -115,6 +130,10 @@ def probe(args: argparse.Namespace) -> dict:
         first, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
         for index in range(first + 2, stop - frames_ahead, args.every):  # 2 past frames for motion, K steps future
             item = dataset[index]
+            if args.still_hand_cm is not None:  # only frames whose real future is the oracle's picture
+                later = torch.as_tensor(dataset.hf_dataset[index + frames_ahead]["observation.state"])[:3]
+                if float(torch.linalg.norm(later - item["observation.state"][:3])) > args.still_hand_cm / 100:
+                    continue
             for name, value in readings(policy, pre, item, args.horizon, args.hand_radius).items():
                 read[name].append(value)
             tcp = item["observation.state"][:3]
@@ -122,7 +141,10 @@ def probe(args: argparse.Namespace) -> dict:
             lead.append((item[OBJECT_KEY][1] - tcp).numpy())
             frames.append({"episode": episode, "frame_index": int(item["frame_index"])})
     if not frames:
-        raise SystemExit("ahead_readout_probe: no frame of these episodes has the horizon inside the episode")
+        raise SystemExit(
+            "ahead_readout_probe: no frame of these episodes has the horizon inside the episode"
+            + ("" if args.still_hand_cm is None else f" and the hand within {args.still_hand_cm} cm over it")
+        )
     truth, lead_truth = np.stack(true), np.stack(lead)
 
     def mae(error: np.ndarray) -> tuple[list[float], list[float]]:
@@ -148,6 +170,7 @@ def probe(args: argparse.Namespace) -> dict:
         "horizon": args.horizon,
         "frames_ahead": frames_ahead,
         "n_frames": len(frames),
+        "still_hand_cm": args.still_hand_cm,
         "true_mean_offset_m": truth.mean(0).tolist(),
         "lead_mean_offset_m": lead_truth.mean(0).tolist(),
         "grids": results,
@@ -198,6 +221,13 @@ def main(argv: list[str] | None = None) -> int:
         "--horizon", type=int, default=8, help="K rollout steps (k_train); K * the checkpoint's rollout_stride frames"
     )
     parser.add_argument("--every", type=int, default=12, help="frame stride within an episode")
+    parser.add_argument(
+        "--still-hand-cm",
+        type=float,
+        default=None,
+        help="only frames whose TCP moves at most this far over the horizon (hand-held recordings: there the "
+        "real future frame is the oracle's picture, the object ahead and the hand where it is)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)

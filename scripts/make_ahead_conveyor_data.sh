@@ -1,36 +1,48 @@
 #!/usr/bin/env bash
 # In-domain data for AHEAD's world model on dyn_conveyor (paper Appendix A, "Phase 3": fine-tuning on
 # the deployment domain), then the one-time encodings (Phase 1): motion features and the frozen VLA's
-# patch tokens.
+# patch tokens (tied to that backbone: a new VLA needs its own token folder).
 #   bash scripts/make_ahead_conveyor_data.sh record    # expert episodes (constant 5-25, 30, 40 cm/s; accelerate)
-#   bash scripts/make_ahead_conveyor_data.sh encode [BACKBONE=checkpoints/minivla_static_2026_12_22]
+#   bash scripts/make_ahead_conveyor_data.sh encode [BACKBONE=checkpoints/minivla_static_2026_12_22] [TOKENS=data/dyn_conveyor_ahead_tokens]
+#   bash scripts/make_ahead_conveyor_data.sh record-hold   # hand-held futures (constant 5-25, 30, 40 cm/s)
+#   bash scripts/make_ahead_conveyor_data.sh encode-hold [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_full_tokens]
 # Resumable: recordings continue where they stopped; the encoders skip finished outputs.
 # Training seeds only (0..49999); evaluation uses seeds >= 100000.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-parts=(nominal 30 40 accelerate)
+
+# record_parts NAME PART...: record configs/sim_record/dyn_conveyor_ahead_<PART>.yaml (resuming), merge into NAME
+record_parts() {
+  local name=$1 part root resume repo_ids roots
+  shift
+  for part in "$@"; do
+    root=data/dyn_conveyor_ahead_$part resume=false
+    if [ -f "$root/meta/lerobot_ahead_recording.json" ]; then resume=true; fi
+    .venv/bin/lerobot-ahead-sim-record --config_path="configs/sim_record/dyn_conveyor_ahead_$part.yaml" --resume="$resume"
+  done
+  rm -rf "data/$name"
+  repo_ids=$(printf "'local/dyn_conveyor_ahead_%s', " "$@")
+  roots=$(printf "'data/dyn_conveyor_ahead_%s', " "$@")
+  .venv/bin/lerobot-edit-dataset --new_repo_id="local/$name" --new_root="data/$name" \
+    --operation.type=merge --operation.repo_ids="[${repo_ids%, }]" --operation.roots="[${roots%, }]"
+}
+
+# encode NAME BACKBONE TOKENS: motion features (once) and the backbone's tokens of data/NAME
+encode() {
+  local name=$1 backbone=$2 tokens=$3
+  if [ ! -d "data/${name}_motion" ]; then
+    .venv/bin/lerobot-ahead-enrich-motion --dataset.repo_id="local/$name" --dataset.root="data/$name" \
+      --output.repo_id="local/${name}_motion" --output.root="data/${name}_motion" --executor.workers=2
+  fi
+  .venv/bin/lerobot-ahead-cache-tokens --dataset.repo_id="local/${name}_motion" \
+    --dataset.root="data/${name}_motion" --backbone.path="$backbone" \
+    --output.repo_id="local/$(basename "$tokens")" --output.root="$tokens"
+}
+
 case "${1:-record}" in
-  record)
-    for part in "${parts[@]}"; do
-      root=data/dyn_conveyor_ahead_$part resume=false
-      if [ -f "$root/meta/lerobot_ahead_recording.json" ]; then resume=true; fi
-      .venv/bin/lerobot-ahead-sim-record --config_path="configs/sim_record/dyn_conveyor_ahead_$part.yaml" --resume="$resume"
-    done
-    rm -rf data/dyn_conveyor_ahead
-    repo_ids=$(printf "'local/dyn_conveyor_ahead_%s', " "${parts[@]}")
-    roots=$(printf "'data/dyn_conveyor_ahead_%s', " "${parts[@]}")
-    .venv/bin/lerobot-edit-dataset --new_repo_id=local/dyn_conveyor_ahead --new_root=data/dyn_conveyor_ahead \
-      --operation.type=merge --operation.repo_ids="[${repo_ids%, }]" --operation.roots="[${roots%, }]"
-    ;;
-  encode)
-    backbone=${2:-checkpoints/minivla_static_2026_12_22}
-    if [ ! -d data/dyn_conveyor_ahead_motion ]; then
-      .venv/bin/lerobot-ahead-enrich-motion --dataset.repo_id=local/dyn_conveyor_ahead --dataset.root=data/dyn_conveyor_ahead \
-        --output.repo_id=local/dyn_conveyor_ahead_motion --output.root=data/dyn_conveyor_ahead_motion --executor.workers=2
-    fi
-    .venv/bin/lerobot-ahead-cache-tokens --dataset.repo_id=local/dyn_conveyor_ahead_motion \
-      --dataset.root=data/dyn_conveyor_ahead_motion --backbone.path="$backbone" \
-      --output.repo_id=local/dyn_conveyor_ahead_tokens --output.root=data/dyn_conveyor_ahead_tokens
-    ;;
-  *) echo "usage: $0 record | encode [BACKBONE]" >&2; exit 2 ;;
+  record) record_parts dyn_conveyor_ahead nominal 30 40 accelerate ;;
+  encode) encode dyn_conveyor_ahead "${2:-checkpoints/minivla_static_2026_12_22}" "${3:-data/dyn_conveyor_ahead_tokens}" ;;
+  record-hold) record_parts dyn_conveyor_ahead_hold_full hold_nominal hold_30 hold_40 ;;
+  encode-hold) encode dyn_conveyor_ahead_hold_full "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_full_tokens}" ;;
+  *) echo "usage: $0 record | encode [BACKBONE] [TOKENS] | record-hold | encode-hold [BACKBONE] [TOKENS]" >&2; exit 2 ;;
 esac

@@ -212,6 +212,41 @@ def test_alignment_stage_trains_only_alignment(policy):
     policy.set_stage("world_model")
 
 
+def test_world_model_action_term_adds_the_decoders_error_with_gradient_into_the_world_model(backbone_path):
+    """world_model_action_loss_weight: loss = the paper's terms + W * the action-space term, whose gradient
+    reaches the world model's decoder and dynamics but neither the alignment layer nor the frozen VLA."""
+    losses, infos = [], []
+    for weight in (0.0, 2.0):
+        torch.manual_seed(0)
+        policy = AheadPolicy(ahead_config(backbone_path, world_model_action_loss_weight=weight))
+        policy.set_stage("world_model")
+        torch.manual_seed(1)
+        loss, info = policy.forward(training_batch())
+        losses.append(loss)
+        infos.append(info)
+    assert "action" not in infos[0] and infos[1]["action"] > 0
+    assert infos[1]["reconstruction"] == pytest.approx(infos[0]["reconstruction"])
+    assert losses[1].item() == pytest.approx(losses[0].item() + 2.0 * infos[1]["action"], rel=1e-5)
+    action_only = policy.world_model_action_term  # the term alone, on the stage's estimates
+    batch = training_batch()
+    tokens, velocity, acceleration, valid = policy._training_tensors(batch)
+    instruction = policy.instruction(batch)
+    state = batch[OBS_STATE]
+
+    def term(estimates, selection):
+        return action_only(estimates, selection, tokens, valid, instruction, state)
+
+    policy.zero_grad()
+    out = policy.model.world_model_losses(tokens, velocity, acceleration, valid, instruction, action_term=term)
+    out["action"].backward()
+    assert policy.model.decoder.net[-1].weight.grad.abs().sum() > 0
+    assert policy.model.dynamics.input_x.weight.grad.abs().sum() > 0
+    assert all(p.grad is None for p in policy.model.alignment.parameters())
+    assert all(p.grad is None for p in policy.backbone.parameters())
+    with pytest.raises(ValueError, match="world_model_action_loss_weight"):
+        ahead_config(backbone_path, world_model_action_loss_weight=-1.0)
+
+
 def test_missing_motion_or_tokens_name_the_command(policy):
     batch = training_batch()
     del batch[VELOCITY]

@@ -46,13 +46,14 @@ def make_dataset(root: Path, with_object: bool = True) -> Path:
     return root
 
 
-def test_four_readings_against_the_true_offset(policy_path, backbone_path, tmp_path):
+def test_readings_against_the_true_offset(policy_path, backbone_path, tmp_path):
     root = make_dataset(tmp_path / "data")
     out = tmp_path / "probe.json"
     argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
     probe.main([*argv, "--episodes", "0", "1", "--horizon", "3", "--every", "2", "--out", str(out)])
     report = json.loads(out.read_text())
-    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and set(report["grids"]) == set(probe.GRIDS[:4])
+    without_camera = {name for name in probe.GRIDS if not name.endswith("hand_kept")}  # this VLA places no hand
+    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and set(report["grids"]) == without_camera
     grids = report["grids"]
     # an untrained alignment layer is the identity: the two predicted grids read the same
     np.testing.assert_allclose(grids["predicted_unaligned"]["mae_m"], grids["predicted_aligned"]["mae_m"], atol=1e-6)
@@ -105,3 +106,16 @@ def test_hand_kept_drops_the_selected_tokens_around_the_tcp_patch():
 
     keep = probe.hand_kept(selection, torch.zeros(3), camera, cols=14, radius=1)
     assert keep.tolist() == [[False, False, False, True, False]]
+
+
+def test_still_hand_keeps_only_frames_whose_tcp_stays(policy_path, tmp_path):
+    """--still-hand-cm: a bound no frame meets stops with a message; one every frame meets keeps them all."""
+    root = make_dataset(tmp_path / "data")
+    argv = ["--policy.path", policy_path, "--dataset.repo_id", "local/probe", "--dataset.root", str(root)]
+    argv += ["--episodes", "0", "1", "--horizon", "3", "--every", "2"]
+    with pytest.raises(SystemExit, match=r"the hand within 0\.0 cm"):
+        probe.main([*argv, "--still-hand-cm", "0"])  # the generated states jump every frame
+    out = tmp_path / "probe.json"
+    probe.main([*argv, "--still-hand-cm", "1e6", "--out", str(out)])
+    report = json.loads(out.read_text())
+    assert report["n_frames"] == 2 * len(range(2, FRAMES - 3, 2)) and report["still_hand_cm"] == 1e6

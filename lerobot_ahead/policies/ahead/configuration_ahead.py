@@ -11,6 +11,7 @@ conditioning with adaptive halting, and an MLP decoder plus a per-token alignmen
 future tokens that are spliced into the grid for the frozen action decoder.
 """
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
@@ -87,6 +88,14 @@ class AheadConfig(PreTrainedConfig):
         ``robot_patches``), so a VLA that reads the object relative to its hand in the image is not shown a
         hand the world model moved as the demonstrations' arm would have (docs/ahead.md, "Flow from the previous
         latent").
+    world_model_action_loss_weight: 0 (the default, the paper's pretraining loss, Eq. pretrain-loss). W > 0 (our
+        addition): the world-model stage adds W times an action-space term, Eq. alignment-loss's error with
+        its gradient into the world model: the frozen VLA's action chunk on the grid spliced with the
+        reconstruction estimate of one random step k per sample (the hand's tokens kept current as at
+        inference when ``keep_hand_tokens_radius`` is set) against its chunk on the real future grid
+        (``alignment_target``). Token MSE does not weigh the errors the VLA reads (docs/ahead.md, "A world
+        model on hand-held futures": a prediction closer to the future than persistence in MSE that the
+        VLA reads worse than the current frame).
     prediction_shrinkage: None (the default, the paper's prediction). K_max factors ``alpha_k`` in [0, 1] (our
         addition, fitted after training on training frames by ``lerobot-ahead-calibrate --what=prediction_shrinkage``
         and written into the checkpoint): the selected tokens a rollout of ``k`` steps predicts are spliced as
@@ -189,6 +198,7 @@ class AheadConfig(PreTrainedConfig):
     keep_hand_tokens_radius: int | None = None
     prediction_shrinkage: list[float] | None = None
     alignment_target: str = "current_state"
+    world_model_action_loss_weight: float = 0.0
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
     dropout: float = 0.0
@@ -251,6 +261,11 @@ class AheadConfig(PreTrainedConfig):
                     f"--policy.fixed_horizon={self.fixed_horizon} is beyond the {self.k_max} steps "
                     "--policy.prediction_shrinkage has factors for: recalibrate with that k_max, or set it to null"
                 )
+        if not (self.world_model_action_loss_weight >= 0 and math.isfinite(self.world_model_action_loss_weight)):
+            raise ValueError(
+                f"--policy.world_model_action_loss_weight={self.world_model_action_loss_weight} must be a finite "
+                "number >= 0 (0: the paper's pretraining loss)"
+            )
         if self.flow_source_noise < 0:
             raise ValueError(f"--policy.flow_source_noise={self.flow_source_noise} must be >= 0")
         if self.fixed_horizon is not None and self.fixed_horizon < 1:

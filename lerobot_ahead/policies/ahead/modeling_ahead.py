@@ -41,6 +41,7 @@ from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import splice
 from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
 from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
+from lerobot_ahead.policies.ahead.saliency import SelectedTokens
 from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
 
 EPISODE_INDEX = "episode_index"  # kept in the batch by LeRobot (processor/converters.py _COMPLEMENTARY_KEYS)
@@ -203,7 +204,17 @@ class AheadPolicy(PreTrainedPolicy):
             loss = self.alignment_loss(tokens, velocity, acceleration, valid, instruction, state)
             return loss, {"alignment": loss.item()}
         weight = self.sample_weight(batch)
-        losses = self.model.world_model_losses(tokens, velocity, acceleration, valid, instruction, weight)
+        action_term = None
+        if self.config.world_model_action_loss_weight > 0:
+            state = batch[OBS_STATE]
+            state = state if state.ndim == 3 else state[:, None].expand(-1, tokens.shape[1], -1)
+
+            def action_term(estimates: Tensor, selection: SelectedTokens) -> Tensor:
+                return self.world_model_action_term(estimates, selection, tokens, valid, instruction, state)
+
+        losses = self.model.world_model_losses(
+            tokens, velocity, acceleration, valid, instruction, weight, action_term=action_term
+        )
         return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
 
     def sample_weight(self, batch: dict) -> Tensor | None:
@@ -240,9 +251,51 @@ class AheadPolicy(PreTrainedPolicy):
             decoded, selection = self.model.decoded_rollout(
                 tokens[:, 0], velocity[:, 0], acceleration[:, 0], instruction, horizon
             )  # (B, K, S, d)
+        predicted = self.model.alignment(decoded[rows, k - 1])
+        return self.action_error(predicted, selection.index, selection.keep, k, tokens, valid, instruction, state)
+
+    def world_model_action_term(
+        self,
+        estimates: Tensor,
+        selection: SelectedTokens,
+        tokens: Tensor,
+        valid: Tensor,
+        instruction: InstructionEmbedding,
+        state: Tensor,
+    ) -> Tensor:
+        """The world-model stage's action-space term (``world_model_action_loss_weight``, our addition):
+        Eq. alignment-loss's error on the reconstruction estimates ``(B, K, S, d)`` of one random step k per
+        sample, with its gradient into the world model, spliced as at inference (the hand's tokens kept current
+        when ``keep_hand_tokens_radius`` is set)."""
+        b, horizon = tokens.shape[0], tokens.shape[1] - 1
+        k = torch.randint(1, horizon + 1, (b,), device=tokens.device)
+        rows = torch.arange(b, device=tokens.device)
+        keep = selection.keep
+        if self.config.keep_hand_tokens_radius is not None:
+            hand = self.backbone.robot_patches(state[:, 0], self.config.keep_hand_tokens_radius)
+            keep = keep & ~hand.gather(1, selection.index)
+        predicted = estimates[rows, k - 1]
+        return self.action_error(predicted, selection.index, keep, k, tokens, valid, instruction, state)
+
+    def action_error(
+        self,
+        predicted: Tensor,
+        index: Tensor,
+        keep: Tensor,
+        k: Tensor,
+        tokens: Tensor,
+        valid: Tensor,
+        instruction: InstructionEmbedding,
+        state: Tensor,
+    ) -> Tensor:
+        """Mean over valid samples of ``|| pi(splice(v_t, predicted)) - target ||^2`` (Eq. alignment-loss):
+        ``predicted (B, S, d)`` the selected tokens for step ``k (B,)``, spliced at ``index`` where ``keep``
+        into the current grid and decoded with the state at ``t``; the target chunk is the frozen decoder's
+        on the real future grid (``alignment_target_actions``)."""
+        rows = torch.arange(tokens.shape[0], device=tokens.device)
+        with torch.no_grad():
             target = self.alignment_target_actions(tokens[rows, k], instruction, state[:, 0], state[rows, k])
-        predicted = splice(tokens[:, 0], self.model.alignment(decoded[rows, k - 1]), selection.index, selection.keep)
-        actions = self.backbone.decode_actions(predicted, instruction, state[:, 0])
+        actions = self.backbone.decode_actions(splice(tokens[:, 0], predicted, index, keep), instruction, state[:, 0])
         error = (actions - target).pow(2).mean((1, 2))
         weight = valid[rows, k].to(error.dtype)
         return (error * weight).sum() / weight.sum().clamp(min=1.0)

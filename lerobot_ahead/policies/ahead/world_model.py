@@ -325,8 +325,14 @@ class AheadWorldModel(nn.Module):
         valid: Tensor,
         instruction: InstructionEmbedding,
         sample_weight: Tensor | None = None,
+        action_term: Callable[[Tensor, SelectedTokens], Tensor] | None = None,
     ) -> dict[str, Tensor]:
         """``tokens (B, T, N, d)``, ``velocity/acceleration (B, T, N, 2)`` for frames t..t+K, ``valid (B, T)``.
+
+        ``action_term``: given the reconstruction estimates of the selected tokens ``(B, K, S, d)`` (with their
+        gradient) and the selection, the action-space loss the policy adds with
+        ``world_model_action_loss_weight`` (configuration_ahead.py; AheadPolicy.world_model_action_term);
+        None: the paper's loss.
 
         ``sample_weight (B,)``: importance weights of the samples (Appendix A "Training Protocol", Phase 2:
         Stage 3's per-sequence sampling weights, sampling_weights.py), normalized here to mean 1 over the
@@ -373,7 +379,7 @@ class AheadWorldModel(nn.Module):
         def token_error(predicted: Tensor, target: Tensor) -> Tensor:
             return ((predicted - target).pow(2) * weight).sum((1, 2)) / denom  # (B,)
 
-        fm_terms, rec_terms = [], []
+        fm_terms, rec_terms, estimates = [], [], []
         previous = z0
         own = cfg.rollout_conditioning == "own_samples"
         with torch.no_grad():
@@ -382,7 +388,8 @@ class AheadWorldModel(nn.Module):
             condition = self.condition(velocity_noise(v0, cfg.velocity_noise), acc, k, selection)
             fm, estimate = self.dynamics.loss(targets[:, k - 1], previous, condition)
             fm_terms.append(fm)
-            rec_terms.append(token_error(self.decode_tokens(estimate, z0, current, index), true_tokens[:, k]))
+            estimates.append(self.decode_tokens(estimate, z0, current, index))
+            rec_terms.append(token_error(estimates[-1], true_tokens[:, k]))
             if own:  # the next step starts where this model's own sampled chain is, as in a rollout
                 with torch.no_grad():
                     previous = self.dynamics.sample(previous.detach(), condition, cfg.euler_steps, times=times)
@@ -415,11 +422,14 @@ class AheadWorldModel(nn.Module):
             saliency_loss = (per_sample * sample_weight).sum() / sample_weight.sum()
 
         total = flow_matching + reconstruction + autoencoding + cfg.saliency_loss_weight * saliency_loss
-        return {
-            "loss": total,
+        losses = {
             "flow_matching": flow_matching,
             "reconstruction": reconstruction,
             "autoencoding": autoencoding,
             "saliency": saliency_loss,
             "selected_tokens": selection.counts.float().mean(),
         }
+        if action_term is not None:
+            losses["action"] = action_term(torch.stack(estimates, 1), selection)
+            total = total + cfg.world_model_action_loss_weight * losses["action"]
+        return {"loss": total, **losses}
