@@ -34,7 +34,10 @@ rendered geoms moved, its physics untouched, the robot as it is; only while the 
 law), a perfect prediction of the object. Off (0) by default; a cell with a lead is its own cell.
 ``--oracle-lead-full-distance-cm D`` makes that lead a horizon chosen per step: ``L * min(1, d / D)`` with
 ``d`` the hand's horizontal distance to the object, so the full lead while the hand is far and none once it
-is on the object.
+is on the object. ``--oracle-splice`` (an AHEAD policy, with a lead): the policy sees the real frame and
+splices the oracle frame's tokens at its own selection instead of its prediction (the hand's tokens kept
+current as it is configured), so the cell measures the closed-loop ceiling of AHEAD's splice: a perfect
+prediction of the selected tokens.
 
 Resumable: cells already in the JSON are skipped (``--fresh`` reruns the requested cells; other cells
 in the file are kept). The JSON is rewritten atomically (temp file + ``os.replace``) after every finished
@@ -87,6 +90,7 @@ def cell_key(cell: dict) -> str:
         + ("" if not cell.get("gripper_levels") else "|grip=" + ",".join(f"{v:g}" for v in cell["gripper_levels"]))
         + ("" if not cell.get("oracle_object_lead_s") else f"|oracle_lead={cell['oracle_object_lead_s']:g}s")
         + ("" if not cell.get("oracle_lead_full_distance_cm") else f"@{cell['oracle_lead_full_distance_cm']:g}cm")
+        + ("|oracle_splice" if cell.get("oracle_splice") else "")
     )
 
 
@@ -156,6 +160,8 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
         raise BenchmarkInputError("--oracle-object-lead-s: give finite leads >= 0 [s] (0: the real frame)")
     if any(not (d > 0.0 and math.isfinite(d)) for d in args.oracle_lead_full_distance_cm or []):
         raise BenchmarkInputError("--oracle-lead-full-distance-cm: give finite distances > 0 [cm]")
+    if args.oracle_splice and not all(args.oracle_object_lead_s):
+        raise BenchmarkInputError("--oracle-splice splices the oracle frame: give --oracle-object-lead-s > 0")
     if args.oracle_lead_full_distance_cm and not any(args.oracle_object_lead_s):
         raise BenchmarkInputError("--oracle-lead-full-distance-cm scales a lead: give --oracle-object-lead-s > 0")
     if not args.speeds:
@@ -187,6 +193,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "gripper_levels": args.gripper_levels,
                         "oracle_object_lead_s": lead,
                         "oracle_lead_full_distance_cm": full_distance if lead else None,
+                        "oracle_splice": bool(args.oracle_splice),
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -278,6 +285,7 @@ def video_subdir(cell: dict) -> Path:
 
 def run_chunk(cell: dict, start: int, stop: int) -> dict:
     """Episodes ``start..stop-1`` of a cell (env seeds ``seed_base + i``) in this process."""
+    import numpy as np
     import torch
     from lerobot.envs.factory import make_env
     from lerobot.scripts.lerobot_eval import eval_policy
@@ -287,11 +295,20 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
         cell["env"], cell["speed_cm_s"], cell["regime"], cell["latency_ms"], cell["episode_length_override"]
     )
     policy_cfg, policy, pre, post, env_pre, env_post = _load_policy(cell, env_cfg)
+    if cell.get("oracle_splice") and not hasattr(policy, "privileged_future_frames"):
+        raise BenchmarkInputError(f"--oracle-splice needs an AHEAD policy; {cell['policy_path']} is not one")
     envs = make_env(env_cfg, n_envs=1)
     vec_env = envs[env_cfg.type][0]
     for scene_env in vec_env.envs:  # the privileged oracle render (0: off, the real frame)
         scene_env.unwrapped.oracle_object_lead_s = float(cell.get("oracle_object_lead_s") or 0.0)
         scene_env.unwrapped.oracle_lead_full_distance_m = float(cell.get("oracle_lead_full_distance_cm") or 0.0) / 100
+        scene_env.unwrapped.oracle_frame_aside = bool(cell.get("oracle_splice"))
+    def oracle_frames() -> torch.Tensor:
+        frames = np.stack([scene_env.unwrapped.oracle_frame for scene_env in vec_env.envs])
+        return torch.from_numpy(frames).permute(0, 3, 1, 2).float().div(255.0).to(policy.config.device)
+
+    if hasattr(policy, "privileged_future_frames"):  # the loaded policy is cached across cells: set it each time
+        policy.privileged_future_frames = oracle_frames if cell.get("oracle_splice") else None
     env = _episode_length_wrapper(vec_env)
     amp = torch.autocast(device_type=policy.config.device) if policy_cfg.use_amp else contextlib.nullcontext()
     t0, episodes = time.time(), []
@@ -446,6 +463,7 @@ def render_markdown(rows: list[dict]) -> str:
         label = r["label"]
         if lead:
             label += f" (oracle lead {lead:g} s" + (f", full at >= {full:g} cm)" if full else ")")
+            label += " spliced at AHEAD's selection" if r.get("oracle_splice") else ""
         groups[(label, r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
     lines = [
         "| method | env | regime | speed [cm/s] | latency [ms] | n_action_steps | episodes | success [%] | ± over |",
@@ -508,6 +526,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=None,
         help="scale the oracle lead by the hand's horizontal distance to the object: the full lead at this "
         "distance or further, linearly less nearer, none at contact (default: a fixed lead)",
+    )
+    parser.add_argument(
+        "--oracle-splice",
+        action="store_true",
+        help="an AHEAD policy splices the oracle frame's tokens at its own selection (the real frame observed): "
+        "the closed-loop ceiling of its splice",
     )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")

@@ -247,6 +247,58 @@ def test_world_model_action_term_adds_the_decoders_error_with_gradient_into_the_
         ahead_config(backbone_path, world_model_action_loss_weight=-1.0)
 
 
+def test_still_hand_targets_drop_the_futures_whose_hand_moved(backbone_path):
+    """still_hand_targets_cm: a batch whose hand holds still trains exactly as without it; one whose hand moves
+    every frame leaves no future target (the flow-matching and reconstruction terms are empty)."""
+    held = training_batch()
+    held[OBS_STATE] = held[OBS_STATE][:, :1].expand_as(held[OBS_STATE]).clone()
+    moving = training_batch()
+    moving[OBS_STATE] = moving[OBS_STATE] + 10.0 * torch.arange(4.0)[None, :, None]  # normalized units
+    infos = {}
+    for name, cm in (("all", None), ("still", 1.0)):
+        torch.manual_seed(0)
+        policy = AheadPolicy(ahead_config(backbone_path, still_hand_targets_cm=cm))
+        for label, batch in (("held", held), ("moving", moving)):
+            torch.manual_seed(1)
+            infos[name, label] = policy.forward(batch)[1]
+    assert infos["still", "held"]["reconstruction"] == pytest.approx(infos["all", "held"]["reconstruction"])
+    assert infos["all", "moving"]["reconstruction"] > 0
+    assert infos["still", "moving"]["reconstruction"] == 0 and infos["still", "moving"]["flow_matching"] == 0
+    with pytest.raises(ValueError, match="still_hand_targets_cm"):
+        ahead_config(backbone_path, still_hand_targets_cm=-1.0)
+
+
+def test_privileged_future_frames_replace_the_prediction_at_the_selection(backbone_path):
+    """AheadPolicy.privileged_future_frames (policy_success.py --oracle-splice): the current frame as the
+    "future" gives back the current grid exactly; another frame puts its tokens where the policy splices."""
+    policy = AheadPolicy(ahead_config(backbone_path)).eval()
+    obs = observation()
+    tokens = policy.backbone.encode_patches(policy.backbone.preprocess_images(obs[IMAGE]))
+    velocity = torch.zeros(2, 196, 2)
+    velocity[:, 80:90] = 30.0  # a moving object: above tau_flow, so the selection is not empty
+    policy.privileged_future_frames = lambda: obs[IMAGE]
+    prediction = policy.model.predict(
+        tokens, velocity, torch.zeros(2, 196, 2), policy.instruction(obs), fixed_horizon=1
+    )
+    assert prediction.selection.keep.any()
+    same = policy.splice_privileged_future(tokens, prediction.selection, None)
+    torch.testing.assert_close(same, tokens)
+    other = observation(seed=5)[IMAGE]
+    policy.privileged_future_frames = lambda: other
+    future = policy.backbone.encode_patches(policy.backbone.preprocess_images(other))
+    spliced = policy.splice_privileged_future(tokens, prediction.selection, None)
+    index, keep = prediction.selection.index, prediction.selection.keep
+    for b in range(2):
+        chosen = index[b][keep[b]]
+        torch.testing.assert_close(spliced[b, chosen], future[b, chosen])
+        rest = torch.ones(196, dtype=torch.bool)
+        rest[chosen] = False
+        torch.testing.assert_close(spliced[b, rest], tokens[b, rest])
+    policy.privileged_future_frames = lambda: other[:1]
+    with pytest.raises(AheadInputError, match="privileged future frames"):
+        policy.splice_privileged_future(tokens, prediction.selection, None)
+
+
 def test_missing_motion_or_tokens_name_the_command(policy):
     batch = training_batch()
     del batch[VELOCITY]

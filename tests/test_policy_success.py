@@ -137,3 +137,10 @@ def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_polic
     ]
     assert ps.main([*argv, "--oracle-lead-full-distance-cm", "10", "--fresh"]) == 2
     assert "--oracle-object-lead-s > 0" in capsys.readouterr().err
+    # --oracle-splice: needs a lead, names its cell, and an AHEAD policy (this one is not)
+    assert ps.main([*argv, "--oracle-splice", "--fresh"]) == 2
+    assert "--oracle-splice" in capsys.readouterr().err
+    spliced = ps.build_cells(ps.parse_args([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice"]))
+    assert [ps.cell_key(c).split("|")[-1] for c in spliced] == ["oracle_splice"]
+    with pytest.raises(ps.BenchmarkInputError, match="needs an AHEAD policy"):
+        ps.run_chunk(spliced[0], 0, 1)

@@ -173,6 +173,23 @@ def test_initial_pose_jitter_moves_the_start_hand_but_not_the_scene():
         DynConveyorEnvConfig(initial_pose_jitter_rad=1.0)
 
 
+def test_oracle_frame_aside_observes_the_real_frame_and_keeps_the_oracles():
+    """oracle_frame_aside (benchmarks/policy_success.py --oracle-splice): the observation is the frame without a
+    lead, pixel for pixel, and ``oracle_frame`` the one with the lead."""
+    frames = {}
+    for name, lead, aside in (("real", 0.0, False), ("oracle", 0.5, False), ("aside", 0.5, True)):
+        env = make(DynConveyorEnvConfig, speed_cm_s=20.0)
+        env.unwrapped.oracle_object_lead_s, env.unwrapped.oracle_frame_aside = lead, aside
+        env.reset(seed=7)
+        obs, *_ = env.step(hold_action(env))
+        frames[name] = obs["pixels"]["front"]
+        frames[name + "_kept"] = env.unwrapped.oracle_frame
+        env.close()
+    np.testing.assert_array_equal(frames["aside"], frames["real"])
+    np.testing.assert_array_equal(frames["aside_kept"], frames["oracle"])
+    assert frames["real_kept"] is None and np.abs(frames["oracle"].astype(int) - frames["real"]).sum() > 0
+
+
 def test_oracle_lead_renders_the_object_ahead_and_leaves_the_physics_alone():
     """The privileged ceiling render (benchmarks/policy_success.py --oracle-object-lead-s): the cup's pixels
     move along its path, the physics and the rest of the frame do not; a static cup renders as it is."""

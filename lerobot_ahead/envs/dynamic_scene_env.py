@@ -128,6 +128,10 @@ class DynamicSceneEnv(gym.Env):
         # (--oracle-lead-full-distance-cm): the full lead at that distance or further, none at contact.
         self.oracle_object_lead_s = 0.0
         self.oracle_lead_full_distance_m = 0.0
+        # With oracle_frame_aside the observation stays the real frame and the oracle's is kept in oracle_frame
+        # (for AHEAD's privileged splice, --oracle-splice).
+        self.oracle_frame_aside = False
+        self.oracle_frame: np.ndarray | None = None
 
     # ----------------------------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
@@ -229,6 +233,11 @@ class DynamicSceneEnv(gym.Env):
         if self._want_flow:
             self._update_ground_truth_flow()
         self._renderer.update_scene(self.data, camera=CAMERA_NAME)
+        if self.oracle_object_lead_s > 0.0 and self.oracle_frame_aside:  # the real frame observed, the oracle's kept
+            frame = self._renderer.render().copy()
+            self._shift_target_in_scene(self._oracle_lead_now())
+            self.oracle_frame = self._renderer.render().copy()
+            return frame
         if self.oracle_object_lead_s > 0.0:
             self._shift_target_in_scene(self._oracle_lead_now())
         return self._renderer.render().copy()

@@ -96,6 +96,11 @@ class AheadConfig(PreTrainedConfig):
         (``alignment_target``). Token MSE does not weigh the errors the VLA reads (docs/ahead.md, "A world
         model on hand-held futures": a prediction closer to the future than persistence in MSE that the
         VLA reads worse than the current frame).
+    still_hand_targets_cm: None (the default: every future frame is a target). C (our addition, world-model
+        stage): future steps whose TCP (the state's first three entries) is more than C cm from where it was
+        at ``t`` are left out of every term, as padding is, so the world model learns only futures with the
+        hand where it is: the picture the ceiling rewards (docs/ahead.md, "A world model on hand-held
+        futures"; meant for recordings with ``--expert_hold_after_s``).
     prediction_shrinkage: None (the default, the paper's prediction). K_max factors ``alpha_k`` in [0, 1] (our
         addition, fitted after training on training frames by ``lerobot-ahead-calibrate --what=prediction_shrinkage``
         and written into the checkpoint): the selected tokens a rollout of ``k`` steps predicts are spliced as
@@ -199,6 +204,7 @@ class AheadConfig(PreTrainedConfig):
     prediction_shrinkage: list[float] | None = None
     alignment_target: str = "current_state"
     world_model_action_loss_weight: float = 0.0
+    still_hand_targets_cm: float | None = None
 
     # Training (Table "hyperparameters"; warmup/decay scaled by the configs for small runs)
     dropout: float = 0.0
@@ -265,6 +271,13 @@ class AheadConfig(PreTrainedConfig):
             raise ValueError(
                 f"--policy.world_model_action_loss_weight={self.world_model_action_loss_weight} must be a finite "
                 "number >= 0 (0: the paper's pretraining loss)"
+            )
+        if self.still_hand_targets_cm is not None and not (
+            self.still_hand_targets_cm >= 0 and math.isfinite(self.still_hand_targets_cm)
+        ):
+            raise ValueError(
+                f"--policy.still_hand_targets_cm={self.still_hand_targets_cm} must be a finite distance >= 0 [cm] "
+                "(or null: every future frame is a target)"
             )
         if self.flow_source_noise < 0:
             raise ValueError(f"--policy.flow_source_noise={self.flow_source_noise} must be >= 0")

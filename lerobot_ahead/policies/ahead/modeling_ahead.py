@@ -25,6 +25,7 @@ is not finite either.
 
 import logging
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,6 +106,11 @@ class AheadPolicy(PreTrainedPolicy):
         )
         self.last_diagnostics: StepDiagnostics | None = None
         self._aim_scale: tuple[Tensor, int] | None = None  # alignment_target=future_aim, read on first use
+        self._tcp_std: Tensor | None = None  # still_hand_targets_cm, read on first use
+        # Privileged diagnostic, never set by training or lerobot-eval: a callable giving the true future frame
+        # of every environment (B, 3, H, W) in [0, 1]; its tokens replace the prediction at the selection
+        # (benchmarks/policy_success.py --oracle-splice: the closed-loop ceiling of the splice itself).
+        self.privileged_future_frames: Callable[[], Tensor] | None = None
         self.reset()
 
     # ----- bookkeeping -----
@@ -198,16 +204,16 @@ class AheadPolicy(PreTrainedPolicy):
     def forward(self, batch: dict) -> tuple[Tensor, dict]:
         tokens, velocity, acceleration, valid = self._training_tensors(batch)
         instruction = self.instruction(batch)
+        state = batch[OBS_STATE]
+        state = state if state.ndim == 3 else state[:, None].expand(-1, tokens.shape[1], -1)  # (B, T, S)
         if self.config.stage == "alignment":
-            state = batch[OBS_STATE]
-            state = state if state.ndim == 3 else state[:, None].expand(-1, tokens.shape[1], -1)  # (B, T, S)
             loss = self.alignment_loss(tokens, velocity, acceleration, valid, instruction, state)
             return loss, {"alignment": loss.item()}
         weight = self.sample_weight(batch)
+        if self.config.still_hand_targets_cm is not None:
+            valid = valid & self.hand_still(state)
         action_term = None
         if self.config.world_model_action_loss_weight > 0:
-            state = batch[OBS_STATE]
-            state = state if state.ndim == 3 else state[:, None].expand(-1, tokens.shape[1], -1)
 
             def action_term(estimates: Tensor, selection: SelectedTokens) -> Tensor:
                 return self.world_model_action_term(estimates, selection, tokens, valid, instruction, state)
@@ -216,6 +222,17 @@ class AheadPolicy(PreTrainedPolicy):
             tokens, velocity, acceleration, valid, instruction, weight, action_term=action_term
         )
         return losses["loss"], {k: v.item() for k, v in losses.items() if k != "loss"}
+
+    def hand_still(self, state: Tensor) -> Tensor:
+        """``(B, T)``: whether the TCP of each frame t..t+K is within ``still_hand_targets_cm`` of its place at
+        t (``state (B, T, S)`` normalized with the VLA's statistics, unnormalized here)."""
+        if self._tcp_std is None:
+            from lerobot_ahead.policies.ahead.processor_ahead import backbone_preprocessor, backbone_statistics
+
+            stats = backbone_statistics(self.config, backbone_preprocessor(self.config))
+            self._tcp_std = torch.as_tensor(stats[OBS_STATE]["std"], dtype=torch.float32).flatten()[:3]
+        travel = ((state[..., :3] - state[:, :1, :3]) * self._tcp_std.to(state)).norm(dim=-1)
+        return travel <= self.config.still_hand_targets_cm / 100.0
 
     def sample_weight(self, batch: dict) -> Tensor | None:
         """``(B,)`` importance weights of the batch's episodes, or None without ``sampling_weights_path``."""
@@ -342,6 +359,18 @@ class AheadPolicy(PreTrainedPolicy):
         return self._aim_scale
 
     # ----- inference -----
+    def splice_privileged_future(self, tokens: Tensor, selection: SelectedTokens, hand: Tensor | None) -> Tensor:
+        """The grid a perfect prediction of the selected tokens gives: the privileged future frame's tokens at
+        the selection, the current ones elsewhere and, with ``keep_hand_tokens_radius``, around the hand."""
+        future = self.backbone.encode_patches(self.backbone.preprocess_images(self.privileged_future_frames()))
+        if future.shape != tokens.shape:
+            raise AheadInputError(
+                f"the privileged future frames gave tokens {tuple(future.shape)}, the observation {tuple(tokens.shape)}"
+            )
+        index = selection.index
+        keep = selection.keep if hand is None else selection.keep & ~hand.gather(1, index)
+        return splice(tokens, future.gather(1, index[..., None].expand(-1, -1, future.shape[-1])), index, keep)
+
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict, **kwargs) -> Tensor:
         """One AHEAD step on the current frame of every environment -> action chunk ``(B, chunk, A)``."""
@@ -363,7 +392,9 @@ class AheadPolicy(PreTrainedPolicy):
             tokens, velocity, acceleration, instruction, fixed_horizon=cfg.fixed_horizon, keep_current=hand
         )
         predicted, horizon = prediction.tokens, prediction.horizon
-        if cfg.predictor == "kinematic_warp":  # the diagnostic predictor (configuration_ahead.py)
+        if self.privileged_future_frames is not None:
+            predicted = self.splice_privileged_future(tokens, prediction.selection, hand)
+        elif cfg.predictor == "kinematic_warp":  # the diagnostic predictor (configuration_ahead.py)
             steps = cfg.fixed_horizon or cfg.k_max
             grid = self.backbone.grid
             predicted = flow_shift(
