@@ -303,6 +303,7 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
         scene_env.unwrapped.oracle_object_lead_s = float(cell.get("oracle_object_lead_s") or 0.0)
         scene_env.unwrapped.oracle_lead_full_distance_m = float(cell.get("oracle_lead_full_distance_cm") or 0.0) / 100
         scene_env.unwrapped.oracle_frame_aside = bool(cell.get("oracle_splice"))
+
     def oracle_frames() -> torch.Tensor:
         frames = np.stack([scene_env.unwrapped.oracle_frame for scene_env in vec_env.envs])
         return torch.from_numpy(frames).permute(0, 3, 1, 2).float().div(255.0).to(policy.config.device)
