@@ -233,14 +233,14 @@ class DynamicSceneEnv(gym.Env):
         if self._want_flow:
             self._update_ground_truth_flow()
         self._renderer.update_scene(self.data, camera=CAMERA_NAME)
-        if self.oracle_object_lead_s > 0.0 and self.oracle_frame_aside:  # the real frame observed, the oracle's kept
-            frame = self._renderer.render().copy()
-            self._shift_target_in_scene(self._oracle_lead_now())
-            self.oracle_frame = self._renderer.render().copy()
-            return frame
-        if self.oracle_object_lead_s > 0.0:
-            self._shift_target_in_scene(self._oracle_lead_now())
-        return self._renderer.render().copy()
+        if self.oracle_object_lead_s <= 0.0:
+            return self._renderer.render().copy()
+        real = self._renderer.render().copy() if self.oracle_frame_aside else None
+        self._shift_target_in_scene(self._oracle_lead_now())
+        if real is None:
+            return self._renderer.render().copy()
+        self.oracle_frame = self._renderer.render().copy()  # the real frame observed, the oracle's kept aside
+        return real
 
     def _oracle_lead_now(self) -> float:
         """The oracle's lead this frame: fixed, or scaled by the hand's horizontal distance to the object

@@ -52,6 +52,12 @@ class FeatureAlignment(nn.Module):
         return tokens + self.net(tokens)
 
 
+def spliced_positions(keep: Tensor, index: Tensor, keep_current: Tensor | None) -> Tensor:
+    """``keep (B, S)`` without the selected tokens at grid positions ``keep_current (B, N)`` marks (the hand's,
+    ``keep_hand_tokens_radius``), which the spliced grid keeps at their current value; None: ``keep``."""
+    return keep if keep_current is None else keep & ~keep_current.gather(1, index)
+
+
 def splice(current: Tensor, predicted: Tensor, index: Tensor, keep: Tensor) -> Tensor:
     """Eq. grid-reassembly: ``current (B, N, d)`` with ``predicted (B, S, d)`` written at ``index`` where ``keep``."""
     values = torch.where(keep[..., None], predicted, current.gather(1, index[..., None].expand_as(predicted)))

@@ -39,7 +39,7 @@ from lerobot_ahead.datasets.motion_features import motion_keys
 from lerobot_ahead.datasets.sampling_weights import EpisodeWeights, resolve_weights_path
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
-from lerobot_ahead.policies.ahead.decoder import splice
+from lerobot_ahead.policies.ahead.decoder import splice, spliced_positions
 from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
 from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
 from lerobot_ahead.policies.ahead.saliency import SelectedTokens
@@ -287,10 +287,10 @@ class AheadPolicy(PreTrainedPolicy):
         b, horizon = tokens.shape[0], tokens.shape[1] - 1
         k = torch.randint(1, horizon + 1, (b,), device=tokens.device)
         rows = torch.arange(b, device=tokens.device)
-        keep = selection.keep
+        hand = None
         if self.config.keep_hand_tokens_radius is not None:
             hand = self.backbone.robot_patches(state[:, 0], self.config.keep_hand_tokens_radius)
-            keep = keep & ~hand.gather(1, selection.index)
+        keep = spliced_positions(selection.keep, selection.index, hand)
         predicted = estimates[rows, k - 1]
         return self.action_error(predicted, selection.index, keep, k, tokens, valid, instruction, state)
 
@@ -368,7 +368,7 @@ class AheadPolicy(PreTrainedPolicy):
                 f"the privileged future frames gave tokens {tuple(future.shape)}, the observation {tuple(tokens.shape)}"
             )
         index = selection.index
-        keep = selection.keep if hand is None else selection.keep & ~hand.gather(1, index)
+        keep = spliced_positions(selection.keep, index, hand)
         return splice(tokens, future.gather(1, index[..., None].expand(-1, -1, future.shape[-1])), index, keep)
 
     @torch.no_grad()

@@ -41,7 +41,7 @@ from torch import Tensor, nn
 
 from lerobot_ahead.backbones.interface import InstructionEmbedding
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
-from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, TokenDecoder, splice
+from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, TokenDecoder, splice, spliced_positions
 from lerobot_ahead.policies.ahead.dynamics import (
     FlowMatchingDynamics,
     RolloutStep,
@@ -250,7 +250,7 @@ class AheadWorldModel(nn.Module):
         predicted = self.shrink_towards_current(
             self.alignment(self.decode_tokens(final, z, current, index)), current, horizon
         )
-        spliced = keep if keep_current is None else keep & ~keep_current.gather(1, index)
+        spliced = spliced_positions(keep, index, keep_current)
         return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
 
     @torch.no_grad()
