@@ -6,6 +6,8 @@
 #   bash scripts/make_ahead_conveyor_data.sh encode [BACKBONE=checkpoints/minivla_static_2026_12_22] [TOKENS=data/dyn_conveyor_ahead_tokens]
 #   bash scripts/make_ahead_conveyor_data.sh record-hold   # hand-held futures (constant 5-25, 30, 40 cm/s)
 #   bash scripts/make_ahead_conveyor_data.sh encode-hold [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_full_tokens]
+#   bash scripts/make_ahead_conveyor_data.sh record-hold-mixed   # the same plus 40 at rest (0 cm/s)
+#   bash scripts/make_ahead_conveyor_data.sh encode-hold-mixed [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_mixed_tokens]
 # Resumable: recordings continue where they stopped; the encoders skip finished outputs.
 # Training seeds only (0..49999); evaluation uses seeds >= 100000.
 set -euo pipefail
@@ -44,5 +46,7 @@ case "${1:-record}" in
   encode) encode dyn_conveyor_ahead "${2:-checkpoints/minivla_static_2026_12_22}" "${3:-data/dyn_conveyor_ahead_tokens}" ;;
   record-hold) record_parts dyn_conveyor_ahead_hold_full hold_nominal hold_30 hold_40 ;;
   encode-hold) encode dyn_conveyor_ahead_hold_full "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_full_tokens}" ;;
-  *) echo "usage: $0 record | encode [BACKBONE] [TOKENS] | record-hold | encode-hold [BACKBONE] [TOKENS]" >&2; exit 2 ;;
+  record-hold-mixed) record_parts dyn_conveyor_ahead_hold_mixed hold_nominal hold_30 hold_40 hold_static ;;
+  encode-hold-mixed) encode dyn_conveyor_ahead_hold_mixed "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_mixed_tokens}" ;;
+  *) echo "usage: $0 record | encode [BACKBONE] [TOKENS] | record-hold[-mixed] | encode-hold[-mixed] [BACKBONE] [TOKENS]" >&2; exit 2 ;;
 esac
