@@ -279,8 +279,13 @@ def evaluate(
     frames_per_episode: int,
     seed: int,
     batch_size: int = 32,
+    motion_scale: float = 1.0,
 ) -> tuple[dict[str, dict[str, np.ndarray]], list[dict]]:
-    """All samples' errors ``errors[metric][method] (samples, k_max)`` and the samples' descriptions."""
+    """All samples' errors ``errors[metric][method] (samples, k_max)`` and the samples' descriptions.
+
+    ``motion_scale`` multiplies the velocity and acceleration that the world model is given (not the
+    flow-shift baseline's): 0 asks whether the prediction uses its motion input at all.
+    """
     from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS
 
     backbone, model = policy.backbone, policy.model
@@ -322,7 +327,7 @@ def evaluate(
             task = [str(tasks.iloc[int(i)].name) for i in task_index]
             instruction = backbone.encode_instruction(task)
             predicted, selected = ahead_predictions(
-                model, tokens, velocity, acceleration, instruction, k_max, generator
+                model, tokens, velocity * motion_scale, acceleration * motion_scale, instruction, k_max, generator
             )
             per_sample = {metric: {m: [] for m in METHODS} for metric in METRICS}
             for k in range(1, k_max + 1):
@@ -367,6 +372,7 @@ def run_benchmark(
     device: str | None = "cpu",
     per_sample: bool = False,
     command: str | None = None,
+    motion_scale: float = 1.0,
 ) -> dict:
     """Run the benchmark, write the JSON and the plot, print the table; returns the JSON's content."""
     if not episodes:
@@ -380,7 +386,7 @@ def run_benchmark(
     t0 = time.perf_counter()
     policy = load_policy(policy_path, device)
     dataset = load_dataset(repo_id, root, episodes, policy)
-    errors, samples = evaluate(policy, dataset, episodes, k_max, frames_per_episode, seed, batch_size)
+    errors, samples = evaluate(policy, dataset, episodes, k_max, frames_per_episode, seed, batch_size, motion_scale)
     per_k = summarize(errors, k_max)
     cfg = policy.config
     if abs(cfg.fps - dataset.meta.fps) > 1e-6:
@@ -402,6 +408,7 @@ def run_benchmark(
             "frames_per_episode": frames_per_episode,
             "seed": seed,
             "batch_size": batch_size,
+            "motion_scale": motion_scale,  # times the world model's velocity and acceleration input
             "n_samples": cfg.n_samples,
             "euler_steps": cfg.euler_steps,
             "halting": "none (rollout to k_max, tau_u ignored)",
@@ -556,6 +563,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--per-sample", action="store_true", help="also write every sample's errors")
+    parser.add_argument(
+        "--motion-scale",
+        type=float,
+        default=1.0,
+        help="multiply the world model's velocity and acceleration input (0: does it use its motion at all?)",
+    )
     parser.add_argument("--out", default=DEFAULT_OUT)
     return parser.parse_args(argv)
 
@@ -578,6 +591,7 @@ def main(argv: list[str] | None = None) -> int:
             device=args.device,
             per_sample=args.per_sample,
             command=command,
+            motion_scale=args.motion_scale,
         )
     except BenchmarkInputError as err:
         print(f"error: {err}", file=sys.stderr)

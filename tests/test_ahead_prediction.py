@@ -198,6 +198,32 @@ def test_benchmark_writes_json_table_and_plot(policy_path, dataset_root, tmp_pat
                 assert errors["full"]["flow_shift"][k - 1] < errors["full"]["persistence"][k - 1]
 
 
+def test_motion_scale_reaches_the_world_model_and_leaves_the_flow_shift_baseline(
+    policy_path, dataset_root, tmp_path, monkeypatch
+):
+    given = []
+    original = ap.ahead_predictions
+
+    def recording(model, tokens, velocity, acceleration, *rest):
+        given.append((velocity.clone(), acceleration.clone()))
+        return original(model, tokens, velocity, acceleration, *rest)
+
+    monkeypatch.setattr(ap, "ahead_predictions", recording)
+    argv = [f"--policy.path={policy_path}", "--dataset.repo_id=local/tiny_tokens", f"--dataset.root={dataset_root}"]
+    argv += ["--episodes", "0", "--k-max=2", "--frames-per-episode=3", "--seed=0", "--per-sample"]
+    results = {}
+    for scale in (1.0, 0.0):
+        out = tmp_path / f"scale_{scale}.json"
+        assert ap.main([*argv, f"--motion-scale={scale}", f"--out={out}"]) == 0
+        results[scale] = json.loads(out.read_text())
+    (v1, _), (v0, a0) = given
+    assert v1.abs().sum() > 0 and torch.count_nonzero(v0) == 0 and torch.count_nonzero(a0) == 0
+    assert results[0.0]["settings"]["motion_scale"] == 0.0 and results[1.0]["settings"]["motion_scale"] == 1.0
+    for with_motion, blind in zip(results[1.0]["samples"], results[0.0]["samples"], strict=True):
+        assert blind["errors"]["full"]["flow_shift"] == with_motion["errors"]["full"]["flow_shift"]
+        assert blind["errors"]["full"]["persistence"] == with_motion["errors"]["full"]["persistence"]
+
+
 def test_frames_per_episode_zero_takes_every_eligible_frame():
     assert ap.sample_frames(16, 3, 0) == list(range(2, 13))
     assert ap.sample_frames(16, 3, 4) == [2, 5, 9, 12]
