@@ -1,7 +1,7 @@
 # AHEAD world-model stage, the whole-grid world model (world_model_conveyor_hold_full_all_long.yaml) continued
 # on the hand-held futures plus 40 at rest (scripts/make_ahead_conveyor_data.sh record-hold-mixed /
 # encode-hold-mixed; episodes 160-199 are the belt at rest). Why: trained on moving belts only, it drew a
-# moving cup on a static one (validation: 0 of 20 static; traced, the VLA read a resting cup 10 cm along
+# moving cup on a static one (validation: 0 of 20 static; traced, the VLA read a resting cup 9 cm along
 # the belt and closed beside it; docs/ahead.md, "A world model on hand-held futures"). Held out: index
 # ending in 9, as before. Gentler peak (1.5e-4) since it continues a trained model:
 #   lerobot-train --config_path=configs/ahead/world_model_conveyor_hold_mixed_all.yaml \
