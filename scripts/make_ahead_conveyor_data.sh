@@ -7,7 +7,7 @@
 #   bash scripts/make_ahead_conveyor_data.sh record-hold   # hand-held futures (constant 5-25, 30, 40 cm/s)
 #   bash scripts/make_ahead_conveyor_data.sh encode-hold [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_full_tokens]
 #   bash scripts/make_ahead_conveyor_data.sh record-hold-mixed   # the same plus 40 at rest (0 cm/s)
-#   bash scripts/make_ahead_conveyor_data.sh encode-hold-mixed [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_mixed_tokens]
+#   bash scripts/make_ahead_conveyor_data.sh encode-hold-mixed [BACKBONE=checkpoints/minivla_static] [TOKENS=data/dyn_conveyor_ahead_hold_mixed_tokens] [ADAPTER=minivla|minivla_stem]
 # Resumable: recordings continue where they stopped; the encoders skip finished outputs.
 # Training seeds only (0..49999); evaluation uses seeds >= 100000.
 set -euo pipefail
@@ -31,13 +31,13 @@ record_parts() {
 
 # encode NAME BACKBONE TOKENS: motion features (once) and the backbone's tokens of data/NAME
 encode() {
-  local name=$1 backbone=$2 tokens=$3
+  local name=$1 backbone=$2 tokens=$3 adapter=${4:-minivla}
   if [ ! -d "data/${name}_motion" ]; then
     .venv/bin/lerobot-ahead-enrich-motion --dataset.repo_id="local/$name" --dataset.root="data/$name" \
       --output.repo_id="local/${name}_motion" --output.root="data/${name}_motion" --executor.workers=2
   fi
   .venv/bin/lerobot-ahead-cache-tokens --dataset.repo_id="local/${name}_motion" \
-    --dataset.root="data/${name}_motion" --backbone.path="$backbone" \
+    --dataset.root="data/${name}_motion" --backbone.path="$backbone" --backbone.adapter="$adapter" \
     --output.repo_id="local/$(basename "$tokens")" --output.root="$tokens"
 }
 
@@ -47,6 +47,6 @@ case "${1:-record}" in
   record-hold) record_parts dyn_conveyor_ahead_hold_full hold_nominal hold_30 hold_40 ;;
   encode-hold) encode dyn_conveyor_ahead_hold_full "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_full_tokens}" ;;
   record-hold-mixed) record_parts dyn_conveyor_ahead_hold_mixed hold_nominal hold_30 hold_40 hold_static ;;
-  encode-hold-mixed) encode dyn_conveyor_ahead_hold_mixed "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_mixed_tokens}" ;;
+  encode-hold-mixed) encode dyn_conveyor_ahead_hold_mixed "${2:-checkpoints/minivla_static}" "${3:-data/dyn_conveyor_ahead_hold_mixed_tokens}" "${4:-minivla}" ;;
   *) echo "usage: $0 record | encode [BACKBONE] [TOKENS] | record-hold[-mixed] | encode-hold[-mixed] [BACKBONE] [TOKENS]" >&2; exit 2 ;;
 esac

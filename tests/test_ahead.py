@@ -718,3 +718,28 @@ def test_hand_tokens_kept_current_are_the_patches_around_the_projected_tcp(backb
     assert not torch.equal(full.tokens[keep_current], tokens[keep_current])
     with pytest.raises(ValueError, match="keep_hand_tokens_radius"):
         ahead_config(backbone_path, keep_hand_tokens_radius=-1)
+
+
+def test_a_dataset_cached_with_another_cut_of_the_backbone_is_refused(backbone_path, tmp_path):
+    """The same weights cut after the stem (minivla_stem) give other tokens: the adapter must match too."""
+    import json
+    from types import SimpleNamespace
+
+    from lerobot_ahead.datasets.token_cache import TOKEN_CACHE_INFO_FILE, TokenCacheInfo, backbone_fingerprint
+    from lerobot_ahead.policies.ahead.modeling_ahead import check_training_dataset, load_backbone
+
+    config = ahead_config(backbone_path)
+    backbone = load_backbone(config)
+    meta = SimpleNamespace(features=token_dataset_features(), root=tmp_path, repo_id="local/cached")
+    for adapter in ("minivla", "minivla_stem"):
+        info = TokenCacheInfo(
+            OBS_VLA_TOKENS, adapter, backbone_path, None, backbone_fingerprint(backbone_path), 14, 14, 16,
+            (224, 224), TOKEN_DIM, IMAGE, "local/source", None,
+        )  # fmt: skip
+        (tmp_path / TOKEN_CACHE_INFO_FILE).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / TOKEN_CACHE_INFO_FILE).write_text(json.dumps(info.to_json()))
+        if adapter == "minivla":
+            check_training_dataset(config, meta, backbone)  # the cut the policy uses: accepted
+        else:
+            with pytest.raises(AheadInputError, match=r"'minivla_stem' cut.*--backbone\.adapter=minivla"):
+                check_training_dataset(config, meta, backbone)

@@ -6,7 +6,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_ahead.backbones import BackboneError
-from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone
+from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone, MiniVLAStemBackbone
 from lerobot_ahead.policies.minivla.configuration_minivla import MiniVLAConfig
 from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
 from lerobot_ahead.policies.minivla.transformer import Attention
@@ -495,6 +495,35 @@ def test_conv_stem_keeps_the_grid_the_splice_identity_and_batch_independence(tmp
         tiny_config(patch_stem="resnet")
     with pytest.raises(ValueError, match="patch_stem=conv"):
         tiny_config(patch_stem="conv", patch_size=14)
+
+
+def test_stem_cut_keeps_the_splice_identity_and_gives_local_tokens(tmp_path):
+    """minivla_stem: the tokens are the stem's per-patch features, the encoder is part of the decoder; the action
+    is the unwrapped policy's, bit for bit, and a change inside one patch moves only that patch's and its
+    neighbours' tokens (after the global encoder it moves every token)."""
+    torch.manual_seed(0)
+    policy = MiniVLAPolicy(tiny_config(patch_stem="conv")).eval()
+    b = batch(n=2, seed=5)
+    policy.save_pretrained(tmp_path)
+    stem, full = MiniVLAStemBackbone.from_pretrained(str(tmp_path)), MiniVLABackbone.from_pretrained(str(tmp_path))
+    assert stem.reference().adapter == "minivla_stem" and full.reference().adapter == "minivla"
+    pixels = stem.preprocess_images(b[IMAGE])
+    tokens = stem.encode_patches(pixels)
+    assert tokens.shape == (2, 196, 32)
+    chunk = stem.decode_actions(tokens, stem.encode_instruction(b["task"]), b[OBS_STATE])
+    assert torch.equal(chunk, policy.predict_action_chunk(b))
+    shifted = pixels.clone()
+    shifted[:, :, 96:112, 96:112] = 0.0  # the pixels of patch (6, 6) only
+    moved = (stem.encode_patches(shifted) - tokens).abs().sum(-1)[0].view(14, 14)
+    assert moved[6, 6] > 0
+    moved[5:8, 5:8] = 0.0
+    assert moved.sum() == 0  # nothing beyond the neighbouring patches
+    assert ((full.encode_patches(shifted) - full.encode_patches(pixels)).abs().sum(-1) > 0).all()
+    with pytest.raises(BackboneError, match=r"minivla decodes a \(196, 32\) token grid"):
+        stem.decode_actions(tokens[:, :10], stem.encode_instruction(b["task"]), b[OBS_STATE])
+    MiniVLAPolicy(tiny_config()).save_pretrained(tmp_path / "linear")
+    with pytest.raises(BackboneError, match="patch_stem=conv"):
+        MiniVLAStemBackbone.from_pretrained(str(tmp_path / "linear"))
 
 
 def test_state_reading_vote_readout_changes_with_the_state_and_keeps_the_splice_identity(tmp_path):

@@ -219,7 +219,7 @@ def test_bad_inputs_name_the_problem_and_the_fix(source, checkpoint, tmp_path, m
         cache_tokens(config(source, checkpoint, out, camera="observation.images.top"))
     with pytest.raises(TokenCacheError, match=r"64x64 but backbone .* encodes 224x224"):
         cache_tokens(config(source, checkpoint, out, camera=WRIST))
-    with pytest.raises(TokenCacheError, match=r"adapter='openvla'.*\['minivla'\]"):
+    with pytest.raises(TokenCacheError, match=r"adapter='openvla'.*\['minivla', 'minivla_stem'\]"):
         cache_tokens(config(source, checkpoint, out, backbone=BackboneConfig(path=str(checkpoint), adapter="openvla")))
     with pytest.raises(BackboneError, match="Could not load"):
         cache_tokens(config(source, checkpoint, out, backbone=BackboneConfig(path=str(tmp_path / "no_ckpt"))))

@@ -4,6 +4,18 @@ Loads a `minivla` checkpoint (local folder or Hub repo id, through LeRobot's ``f
 freezes it, and exposes its patch encoder, instruction encoder and action decoder. Actions are in the
 policy's normalized space; the checkpoint's own post-processor unnormalizes them, as it does for the
 unwrapped policy.
+
+Two places to cut the same frozen VLA (the adapter name picks, ``--policy.backbone_adapter``):
+
+- ``minivla``: the patch tokens are the vision encoder's output, after its transformer over all 196
+  patches; every token carries context from the whole image.
+- ``minivla_stem``: the patch tokens are the convolutional stem's per-patch features, before the position
+  embeddings and the transformer encoder, which become part of the frozen action decoder ``pi``. Each token
+  then sees only its patch and the pixels around it, so an object that moves changes the tokens where it
+  was and where it goes, and nothing else: the paper's splice (predicted tokens at the selection, the current
+  observation's everywhere else, Eq. grid-reassembly) is then the whole future grid up to those tokens,
+  which it is not after a global encoder (docs/ahead.md, "The splice's own ceiling"). Same weights, same
+  actions (the splice identity holds for both cuts).
 """
 
 from __future__ import annotations
@@ -23,7 +35,9 @@ from lerobot_ahead.policies.minivla.modeling_minivla import MiniVLAPolicy
 
 
 class MiniVLABackbone(FrozenVLABackbone):
-    """A frozen `minivla` policy as a backbone."""
+    """A frozen `minivla` policy as a backbone, its tokens the vision encoder's output."""
+
+    adapter = "minivla"
 
     def __init__(self, policy: MiniVLAPolicy, reference: BackboneReference) -> None:
         super().__init__()
@@ -51,7 +65,7 @@ class MiniVLABackbone(FrozenVLABackbone):
         if config.type != "minivla":
             raise BackboneError(f"{path} is a {config.type!r} checkpoint; this adapter loads 'minivla' checkpoints")
         policy = MiniVLAPolicy.from_pretrained(path, revision=revision)
-        return cls(policy, BackboneReference("minivla", str(path), revision))
+        return cls(policy, BackboneReference(cls.adapter, str(path), revision))
 
     def reference(self) -> BackboneReference:
         return self._reference
@@ -96,3 +110,33 @@ class MiniVLABackbone(FrozenVLABackbone):
         index = torch.arange(self.grid.num_patches, device=state.device)
         rows, cols = index // self.grid.cols, index % self.grid.cols
         return ((rows[None] - row[:, None]).abs() <= radius) & ((cols[None] - col[:, None]).abs() <= radius)
+
+
+class MiniVLAStemBackbone(MiniVLABackbone):
+    """A frozen `minivla` cut after its convolutional stem (module docstring): tokens are the stem's per-patch
+    features; the position embeddings, the transformer encoder and the action decoder decode them."""
+
+    adapter = "minivla_stem"
+
+    def __init__(self, policy: MiniVLAPolicy, reference: BackboneReference) -> None:
+        if policy.config.patch_stem != "conv":
+            raise BackboneError(
+                f"{reference.path} has patch_stem={policy.config.patch_stem!r}: the minivla_stem cut needs a "
+                "convolutional stem (patch_stem=conv), whose features are local to their patch; use "
+                "--policy.backbone_adapter=minivla for this checkpoint"
+            )
+        super().__init__(policy, reference)
+
+    @torch.no_grad()
+    def encode_patches(self, images: torch.Tensor) -> torch.Tensor:
+        return self.policy.model.embed_patches(images)
+
+    def decode_actions(
+        self, patch_tokens: torch.Tensor, instruction: InstructionEmbedding, state: torch.Tensor | None
+    ) -> torch.Tensor:
+        if patch_tokens.shape[1:] != (self.grid.num_patches, self.token_dim):
+            raise BackboneError(
+                f"minivla decodes a ({self.grid.num_patches}, {self.token_dim}) token grid; got "
+                f"{tuple(patch_tokens.shape[1:])}"
+            )
+        return super().decode_actions(self.policy.model.contextualize(patch_tokens), instruction, state)

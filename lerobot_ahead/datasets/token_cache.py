@@ -150,7 +150,16 @@ def _load_minivla(path: str, revision: str | None) -> FrozenVLABackbone:
     return MiniVLABackbone.from_pretrained(path, revision=revision)
 
 
-ADAPTERS: dict[str, Callable[[str, str | None], FrozenVLABackbone]] = {"minivla": _load_minivla}
+def _load_minivla_stem(path: str, revision: str | None) -> FrozenVLABackbone:
+    from lerobot_ahead.backbones.minivla_adapter import MiniVLAStemBackbone
+
+    return MiniVLAStemBackbone.from_pretrained(path, revision=revision)
+
+
+ADAPTERS: dict[str, Callable[[str, str | None], FrozenVLABackbone]] = {
+    "minivla": _load_minivla,
+    "minivla_stem": _load_minivla_stem,
+}
 
 
 def check_adapter(adapter: str) -> None:

@@ -18,7 +18,7 @@ from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.optim.optimizers import AdamWConfig
 from lerobot.optim.schedulers import CosineDecayWithWarmupSchedulerConfig
 
-BACKBONE_ADAPTERS = ("minivla",)
+BACKBONE_ADAPTERS = ("minivla", "minivla_stem")
 STAGES = ("world_model", "alignment")
 EXECUTION_MODES = ("retarget", "open_loop", "chunked_replan")
 ALIGNMENT_TARGETS = ("current_state", "future_aim")
@@ -34,7 +34,8 @@ class AheadConfig(PreTrainedConfig):
     """Attributes (paper defaults unless noted):
 
     backbone_path: the frozen VLA, a local checkpoint folder or a Hub repo id (by reference).
-    backbone_adapter: which :class:`FrozenVLABackbone` adapter loads it.
+    backbone_adapter: which :class:`FrozenVLABackbone` adapter loads it: ``minivla`` (tokens after its vision
+        encoder) or ``minivla_stem`` (the same VLA cut after its convolutional stem, local tokens; minivla_adapter.py).
     backbone_revision: Hub revision of the backbone.
     camera_key: the fixed third-person camera the VLA reads.
     stage: ``world_model`` (encoder, dynamics, decoder, saliency: flow matching + reconstruction,

@@ -60,10 +60,11 @@ def load_backbone(config: AheadConfig) -> FrozenVLABackbone:
             "--policy.backbone_path is empty: give the frozen VLA's checkpoint folder or Hub id, e.g. "
             "--policy.backbone_path=checkpoints/minivla_static"
         )
-    if config.backbone_adapter == "minivla":
-        from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone
+    if config.backbone_adapter in ("minivla", "minivla_stem"):
+        from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone, MiniVLAStemBackbone
 
-        return MiniVLABackbone.from_pretrained(config.backbone_path, revision=config.backbone_revision)
+        adapter = MiniVLABackbone if config.backbone_adapter == "minivla" else MiniVLAStemBackbone
+        return adapter.from_pretrained(config.backbone_path, revision=config.backbone_revision)
     raise BackboneError(f"no adapter {config.backbone_adapter!r}")
 
 
@@ -513,6 +514,12 @@ def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVL
                 f"dataset {dataset_meta.repo_id} caches tokens of backbone {info.backbone_path!r} (fingerprint "
                 f"{info.fingerprint}), not of --policy.backbone_path={config.backbone_path!r}: rerun "
                 "lerobot-ahead-cache-tokens with this backbone"
+            )
+        if info is not None and info.adapter != config.backbone_adapter:
+            raise AheadInputError(
+                f"dataset {dataset_meta.repo_id} caches the {info.adapter!r} cut of the backbone, not the "
+                f"--policy.backbone_adapter={config.backbone_adapter!r} one: rerun lerobot-ahead-cache-tokens with "
+                f"--backbone.adapter={config.backbone_adapter}, or train with --policy.backbone_adapter={info.adapter}"
             )
 
 

@@ -298,8 +298,17 @@ class MiniVLA(nn.Module):
 
     def encode_patches(self, pixels: Tensor) -> Tensor:
         """(B, 3, 224, 224) preprocessed -> patch tokens (B, 196, d), row-major."""
-        x = self.patch_embed(pixels)  # (B, d, 14, 14)
-        x = x.permute(0, 2, 3, 1) + self.row_embed + self.col_embed + self.fixed_position  # (B, 14, 14, d)
+        return self.contextualize(self.embed_patches(pixels))
+
+    def embed_patches(self, pixels: Tensor) -> Tensor:
+        """(B, 3, 224, 224) preprocessed -> the stem's per-patch features (B, 196, d), row-major, before the
+        position embeddings and the encoder: each sees only its patch and the pixels around it (``conv_stem``)."""
+        return self.patch_embed(pixels).permute(0, 2, 3, 1).flatten(1, 2)  # (B, N, d)
+
+    def contextualize(self, patch_features: Tensor) -> Tensor:
+        """The stem's features (B, N, d) -> patch tokens: position embeddings, the encoder over all patches, norm."""
+        side = self.grid.rows
+        x = patch_features.unflatten(1, (side, side)) + self.row_embed + self.col_embed + self.fixed_position
         x = x.flatten(1, 2)  # (B, N, d)
         for block in self.encoder:
             x = block(x)
