@@ -743,3 +743,42 @@ def test_a_dataset_cached_with_another_cut_of_the_backbone_is_refused(backbone_p
         else:
             with pytest.raises(AheadInputError, match=r"'minivla_stem' cut.*--backbone\.adapter=minivla"):
                 check_training_dataset(config, meta, backbone)
+
+
+def test_warp_proposal_hands_the_decoder_what_the_motion_carries_to_each_token_and_trains(backbone_path):
+    """decoder_warp_proposal: the proposal at k is the current grid forward-splatted by the measured motion over
+    k rollout steps (kinematic_warp.flow_shift) and each token's own displacement; the decoder reads it (another
+    proposal, another output), the decoding at z_t reads horizon 0, so with nothing moving and z_{t+k} = z_t the
+    difference decoding is persistence; the world-model losses train through it and predict runs."""
+    torch.manual_seed(0)
+    policy = AheadPolicy(ahead_config(backbone_path, decoder_warp_proposal=True, decoder_difference=True))
+    model = policy.model
+    tokens = torch.randn(2, 196, TOKEN_DIM)
+    velocity, acceleration = torch.zeros(2, 196, 2), torch.zeros(2, 196, 2)
+    velocity[:, 3 * 14 + 3, 0] = 16.0 / model.config.dt  # one patch to the right per rollout step
+    index = torch.tensor([[3 * 14 + 5, 3 * 14 + 3, 0]] * 2)
+    warp = model.warp_proposal(tokens, velocity, acceleration, 2, index)
+    assert torch.equal(warp.tokens[:, 0], tokens[:, 3 * 14 + 3])  # the mover lands two patches on
+    assert torch.equal(warp.tokens[:, 2], tokens[:, 0])  # nothing moves there
+    assert warp.displacement[:, 1].tolist() == [[2.0, 0.0]] * 2 and warp.displacement[:, 0].abs().sum() == 0
+    per_sample = model.warp_proposal(tokens, velocity, acceleration, torch.tensor([2, 1]), index)
+    assert per_sample.displacement[:, 1, 0].tolist() == [2.0, 1.0]
+    z, z_later = torch.randn(2, 16), torch.randn(2, 16)
+    current = gather(tokens, index)
+    still = model.warp_proposal(tokens, torch.zeros_like(velocity), acceleration, 2, index)
+    torch.testing.assert_close(model.decode_tokens(z, z, current, index, still), current, rtol=0, atol=1e-6)
+    assert not torch.allclose(model.decode_tokens(z_later, z, current, index, warp), model.decode_tokens(
+        z_later, z, current, index, still))  # fmt: skip
+    with pytest.raises(ValueError, match="decoder_warp_proposal"):
+        model.decoder(z, current, index)
+    policy.set_stage("world_model")
+    loss, _ = policy.forward(training_batch())
+    loss.backward()
+    assert torch.isfinite(loss) and model.decoder.proposal_norm.weight.grad.abs().sum() > 0
+    policy.eval()
+    policy.reset()
+    assert torch.isfinite(policy.select_action(observation())).all()
+
+
+def gather(values: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    return values.gather(1, index[..., None].expand(-1, -1, values.shape[-1]))

@@ -83,6 +83,10 @@ class AheadConfig(PreTrainedConfig):
         where the paper is silent; ``AheadWorldModel.decode_tokens``): the decoder's reconstruction
         error cancels, so small horizons cannot fall behind persistence through it. False (the default,
         as checkpoints trained before it was added): ``g_dec(z_{t+k})``.
+    decoder_warp_proposal: False (the default, the paper's decoder). True (our addition): the decoder also reads,
+        per selected token and horizon, the current grid forward-splatted by the measured motion at that token
+        and the token's own displacement in patches (decoder.WarpProposal, kinematic_warp.flow_shift), so where
+        the moving object's appearance lands is proposed by the motion rather than decoded from the one latent.
     keep_hand_tokens_radius: None (the default, the paper's splice): every selected token is replaced by its
         prediction. R (our addition): the spliced grid keeps the current tokens within R patches of where the
         robot's hand is in the image (the TCP from the state through the camera calibration, the backbone's
@@ -201,6 +205,7 @@ class AheadConfig(PreTrainedConfig):
     decoder_hidden: int = 512
     alignment_hidden: int = 256
     decoder_difference: bool = False
+    decoder_warp_proposal: bool = False
     keep_hand_tokens_radius: int | None = None
     prediction_shrinkage: list[float] | None = None
     alignment_target: str = "current_state"

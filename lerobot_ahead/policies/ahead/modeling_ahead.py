@@ -93,7 +93,7 @@ class AheadPolicy(PreTrainedPolicy):
         object.__setattr__(self, "backbone", backbone)  # frozen, outside the registry (DESIGN.md)
         grid = (backbone.grid.rows, backbone.grid.cols)
         instruction_dim = backbone.encode_instruction(["pick up the object"]).tokens.shape[-1]
-        self.model = AheadWorldModel(config, backbone.token_dim, instruction_dim, grid)
+        self.model = AheadWorldModel(config, backbone.token_dim, instruction_dim, grid, backbone.grid.patch_size)
         self.velocity_key, self.acceleration_key = motion_keys(config.camera_key)
         self.set_stage(config.stage)
         self._dataset_meta = dataset_meta

@@ -41,7 +41,13 @@ from torch import Tensor, nn
 
 from lerobot_ahead.backbones.interface import InstructionEmbedding
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
-from lerobot_ahead.policies.ahead.decoder import FeatureAlignment, TokenDecoder, splice, spliced_positions
+from lerobot_ahead.policies.ahead.decoder import (
+    FeatureAlignment,
+    TokenDecoder,
+    WarpProposal,
+    splice,
+    spliced_positions,
+)
 from lerobot_ahead.policies.ahead.dynamics import (
     FlowMatchingDynamics,
     RolloutStep,
@@ -50,6 +56,7 @@ from lerobot_ahead.policies.ahead.dynamics import (
 )
 from lerobot_ahead.policies.ahead.encoder import SelectedTokenEncoder
 from lerobot_ahead.policies.ahead.halting import sample_variance
+from lerobot_ahead.policies.ahead.kinematic_warp import displacement_patches, flow_shift
 from lerobot_ahead.policies.ahead.onnx_runtime import onnx_rollout_step
 from lerobot_ahead.policies.ahead.saliency import (
     LanguageMotionSaliency,
@@ -74,9 +81,11 @@ class Prediction:
 class AheadWorldModel(nn.Module):
     """The trained parts of AHEAD (saliency, encoder, dynamics, decoder, alignment)."""
 
-    def __init__(self, config: AheadConfig, token_dim: int, instruction_dim: int, grid: tuple[int, int]) -> None:
+    def __init__(
+        self, config: AheadConfig, token_dim: int, instruction_dim: int, grid: tuple[int, int], patch_size: int = 16
+    ) -> None:
         super().__init__()
-        self.config, self.grid = config, grid
+        self.config, self.grid, self.patch_size = config, grid, patch_size
         self.saliency = LanguageMotionSaliency(
             token_dim,
             instruction_dim,
@@ -106,7 +115,9 @@ class AheadWorldModel(nn.Module):
             config.flow_source,
             config.flow_source_noise,
         )
-        self.decoder = TokenDecoder(config.latent_dim, token_dim, grid, config.decoder_hidden)
+        self.decoder = TokenDecoder(
+            config.latent_dim, token_dim, grid, config.decoder_hidden, config.decoder_warp_proposal
+        )
         self.alignment = FeatureAlignment(token_dim, config.alignment_hidden)
 
     def component_parameters(self) -> dict[str, int]:
@@ -149,17 +160,35 @@ class AheadWorldModel(nn.Module):
         v_k = kinematic_velocity(velocity, acceleration, k, self.config.dt)
         return self.dynamics.motion(self.motion_features(v_k, acceleration), selection.index, selection.keep)
 
-    def decode_tokens(self, latent: Tensor, z_now: Tensor, current: Tensor, index: Tensor) -> Tensor:
+    def warp_proposal(
+        self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, k: int | Tensor, index: Tensor
+    ) -> WarpProposal | None:
+        """The decoder's :class:`WarpProposal` at ``k`` rollout steps (one, or one per sample ``(B,)``) from the
+        current grid ``tokens (B, N, d)`` and its measured ``velocity/acceleration (B, N, 2)``, at ``index (B, S)``;
+        None unless ``decoder_warp_proposal``."""
+        if not self.config.decoder_warp_proposal:
+            return None
+        dt = self.config.dt
+        shifted = flow_shift(tokens, velocity, acceleration, k, dt, self.grid, self.patch_size)
+        moved = displacement_patches(velocity, acceleration, k, dt, self.patch_size)
+        return WarpProposal(gather_tokens(shifted, index), gather_tokens(moved, index))
+
+    def decode_tokens(
+        self, latent: Tensor, z_now: Tensor, current: Tensor, index: Tensor, warp: WarpProposal | None = None
+    ) -> Tensor:
         """Selected tokens ``(B, S, d)`` at the latent ``latent (B, d_z)`` (App. A Eq. decoder).
 
         ``decoder_difference``: ``v_t + g_dec(z_{t+k}) - g_dec(z_t)`` with ``z_now = z_t``, the change
         between two decodings added to the observed tokens, so the decoder's own reconstruction error
         cancels and ``z_{t+k} = z_t`` gives back ``v_t`` exactly (persistence); otherwise ``g_dec(z_{t+k})``.
+        ``warp``: :meth:`warp_proposal` at the horizon of ``latent`` (with ``decoder_warp_proposal``); the
+        decoding at ``z_t`` then reads the proposal of horizon 0 (the current tokens, nothing moved).
         """
-        decoded = self.decoder(latent, current, index)
+        decoded = self.decoder(latent, current, index, warp)
         if not self.config.decoder_difference:
             return decoded
-        return current + decoded - self.decoder(z_now, current, index)
+        now = None if warp is None else WarpProposal(current, torch.zeros_like(warp.displacement))
+        return current + decoded - self.decoder(z_now, current, index, now)
 
     # ----- inference -----
     def rollout_step(self) -> Callable[..., Tensor]:
@@ -247,8 +276,9 @@ class AheadWorldModel(nn.Module):
         )
         final = means[torch.arange(z.shape[0], device=z.device), horizon - 1]
         current = gather_tokens(tokens, index)
+        warp = self.warp_proposal(tokens, velocity, acceleration, horizon, index)
         predicted = self.shrink_towards_current(
-            self.alignment(self.decode_tokens(final, z, current, index)), current, horizon
+            self.alignment(self.decode_tokens(final, z, current, index, warp)), current, horizon
         )
         spliced = spliced_positions(keep, index, keep_current)
         return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
@@ -265,7 +295,12 @@ class AheadWorldModel(nn.Module):
             z, gather_tokens(velocity, index), gather_tokens(acceleration, index), selection, horizon, None
         )
         current = gather_tokens(tokens, index)
-        decoded = [self.decode_tokens(means[:, k], z, current, index) for k in range(means.shape[1])]
+        decoded = [
+            self.decode_tokens(
+                means[:, k], z, current, index, self.warp_proposal(tokens, velocity, acceleration, k + 1, index)
+            )
+            for k in range(means.shape[1])
+        ]
         return torch.stack(decoded, 1), selection
 
     @torch.no_grad()
@@ -294,7 +329,11 @@ class AheadWorldModel(nn.Module):
         steps = torch.arange(1, means.shape[1] + 1, device=z.device)
         predicted = [
             self.shrink_towards_current(
-                self.alignment(self.decode_tokens(means[:, k - 1], z, current, index)),
+                self.alignment(
+                    self.decode_tokens(
+                        means[:, k - 1], z, current, index, self.warp_proposal(tokens, velocity, acceleration, k, index)
+                    )
+                ),
                 current,
                 steps[k - 1].expand(z.shape[0]),
             )
@@ -388,7 +427,8 @@ class AheadWorldModel(nn.Module):
             condition = self.condition(velocity_noise(v0, cfg.velocity_noise), acc, k, selection)
             fm, estimate = self.dynamics.loss(targets[:, k - 1], previous, condition)
             fm_terms.append(fm)
-            estimates.append(self.decode_tokens(estimate, z0, current, index))
+            warp = self.warp_proposal(tokens[:, 0], velocity[:, 0], acceleration[:, 0], k, index)
+            estimates.append(self.decode_tokens(estimate, z0, current, index, warp))
             rec_terms.append(token_error(estimates[-1], true_tokens[:, k]))
             if own:  # the next step starts where this model's own sampled chain is, as in a rollout
                 with torch.no_grad():
@@ -406,7 +446,8 @@ class AheadWorldModel(nn.Module):
         pick = torch.randint(1, horizon + 1, (b,), device=tokens.device)
         rows = torch.arange(b, device=tokens.device)
         z_pick = self.encoder(selected[rows, pick], index, keep)
-        ae = token_error(self.decode_tokens(z_pick, z0, current, index), true_tokens[rows, pick])
+        warp = self.warp_proposal(tokens[:, 0], velocity[:, 0], acceleration[:, 0], pick, index)
+        ae = token_error(self.decode_tokens(z_pick, z0, current, index, warp), true_tokens[rows, pick])
         ae_valid = valid[rows, pick].to(tokens.dtype)
         if sample_weight is not None:
             ae_valid = ae_valid * sample_weight
