@@ -85,14 +85,18 @@ class MiniVLABackbone(FrozenVLABackbone):
     ) -> torch.Tensor:
         if state is None:
             raise BackboneError("minivla decodes from proprioception too: pass the normalized observation.state")
+        self.check_token_grid(patch_tokens)
+        # No torch.no_grad here: the weights are frozen, but AHEAD's alignment stage (paper Eq.
+        # alignment-loss) back-propagates the action error through the decoder into its input tokens.
+        return self.policy.model.decode_actions(patch_tokens, instruction, state)
+
+    def check_token_grid(self, patch_tokens: torch.Tensor) -> None:
+        """A clear error unless ``patch_tokens`` is ``(B, N, d)`` on this VLA's grid."""
         if patch_tokens.shape[1:] != (self.grid.num_patches, self.token_dim):
             raise BackboneError(
                 f"minivla decodes a ({self.grid.num_patches}, {self.token_dim}) token grid; got "
                 f"{tuple(patch_tokens.shape[1:])}"
             )
-        # No torch.no_grad here: the weights are frozen, but AHEAD's alignment stage (paper Eq.
-        # alignment-loss) back-propagates the action error through the decoder into its input tokens.
-        return self.policy.model.decode_actions(patch_tokens, instruction, state)
 
     def robot_patches(self, state: torch.Tensor, radius: int) -> torch.Tensor:
         """The patches around the TCP (the state's first three entries, unnormalized with the statistics the
@@ -134,9 +138,5 @@ class MiniVLAStemBackbone(MiniVLABackbone):
     def decode_actions(
         self, patch_tokens: torch.Tensor, instruction: InstructionEmbedding, state: torch.Tensor | None
     ) -> torch.Tensor:
-        if patch_tokens.shape[1:] != (self.grid.num_patches, self.token_dim):
-            raise BackboneError(
-                f"minivla decodes a ({self.grid.num_patches}, {self.token_dim}) token grid; got "
-                f"{tuple(patch_tokens.shape[1:])}"
-            )
+        self.check_token_grid(patch_tokens)  # before the encoder, whose reshape would fail less clearly
         return super().decode_actions(self.policy.model.contextualize(patch_tokens), instruction, state)

@@ -37,6 +37,7 @@ from torch import Tensor
 from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone, InstructionEmbedding
 from lerobot_ahead.datasets.motion_features import motion_keys
 from lerobot_ahead.datasets.sampling_weights import EpisodeWeights, resolve_weights_path
+from lerobot_ahead.datasets.token_cache import ADAPTERS as BACKBONE_LOADERS
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
 from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import splice, spliced_positions
@@ -60,11 +61,8 @@ def load_backbone(config: AheadConfig) -> FrozenVLABackbone:
             "--policy.backbone_path is empty: give the frozen VLA's checkpoint folder or Hub id, e.g. "
             "--policy.backbone_path=checkpoints/minivla_static"
         )
-    if config.backbone_adapter in ("minivla", "minivla_stem"):
-        from lerobot_ahead.backbones.minivla_adapter import MiniVLABackbone, MiniVLAStemBackbone
-
-        adapter = MiniVLABackbone if config.backbone_adapter == "minivla" else MiniVLAStemBackbone
-        return adapter.from_pretrained(config.backbone_path, revision=config.backbone_revision)
+    if config.backbone_adapter in BACKBONE_LOADERS:  # the adapters lerobot-ahead-cache-tokens knows, one registry
+        return BACKBONE_LOADERS[config.backbone_adapter](config.backbone_path, config.backbone_revision)
     raise BackboneError(f"no adapter {config.backbone_adapter!r}")
 
 
