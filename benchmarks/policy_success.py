@@ -37,7 +37,10 @@ law), a perfect prediction of the object. Off (0) by default; a cell with a lead
 is on the object. ``--oracle-splice`` (an AHEAD policy, with a lead): the policy sees the real frame and
 splices the oracle frame's tokens at its own selection instead of its prediction (the hand's tokens kept
 current as it is configured), so the cell measures the closed-loop ceiling of AHEAD's splice: a perfect
-prediction of the selected tokens.
+prediction of the selected tokens. ``--oracle-splice-blend b`` splices ``current + b (oracle - current)``
+there instead: how close to perfect a prediction must come before the VLA acts on it. ``--oracle-splice-copy``
+splices, at each selected position, the current frame's token nearest to the oracle's there: the best a
+prediction that only copies current tokens to new places can do.
 
 Resumable: cells already in the JSON are skipped (``--fresh`` reruns the requested cells; other cells
 in the file are kept). The JSON is rewritten atomically (temp file + ``os.replace``) after every finished
@@ -91,6 +94,8 @@ def cell_key(cell: dict) -> str:
         + ("" if not cell.get("oracle_object_lead_s") else f"|oracle_lead={cell['oracle_object_lead_s']:g}s")
         + ("" if not cell.get("oracle_lead_full_distance_cm") else f"@{cell['oracle_lead_full_distance_cm']:g}cm")
         + ("|oracle_splice" if cell.get("oracle_splice") else "")
+        + ("" if cell.get("oracle_splice_blend", 1.0) == 1.0 else f"@blend={cell['oracle_splice_blend']:g}")
+        + ("@copy" if cell.get("oracle_splice_copy") else "")
     )
 
 
@@ -162,6 +167,12 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
         raise BenchmarkInputError("--oracle-lead-full-distance-cm: give finite distances > 0 [cm]")
     if args.oracle_splice and not all(args.oracle_object_lead_s):
         raise BenchmarkInputError("--oracle-splice splices the oracle frame: give --oracle-object-lead-s > 0")
+    if not (0.0 <= args.oracle_splice_blend <= 1.0):
+        raise BenchmarkInputError("--oracle-splice-blend: give a fraction in [0, 1] (1: the oracle's tokens)")
+    if args.oracle_splice_blend != 1.0 and not args.oracle_splice:
+        raise BenchmarkInputError("--oracle-splice-blend blends the oracle splice: give --oracle-splice too")
+    if args.oracle_splice_copy and (not args.oracle_splice or args.oracle_splice_blend != 1.0):
+        raise BenchmarkInputError("--oracle-splice-copy copies for the oracle splice: give --oracle-splice, no blend")
     if args.oracle_lead_full_distance_cm and not any(args.oracle_object_lead_s):
         raise BenchmarkInputError("--oracle-lead-full-distance-cm scales a lead: give --oracle-object-lead-s > 0")
     if not args.speeds:
@@ -194,6 +205,8 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "oracle_object_lead_s": lead,
                         "oracle_lead_full_distance_cm": full_distance if lead else None,
                         "oracle_splice": bool(args.oracle_splice),
+                        "oracle_splice_blend": float(args.oracle_splice_blend),
+                        "oracle_splice_copy": bool(args.oracle_splice_copy),
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -310,6 +323,8 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
 
     if hasattr(policy, "privileged_future_frames"):  # the loaded policy is cached across cells: set it each time
         policy.privileged_future_frames = oracle_frames if cell.get("oracle_splice") else None
+        policy.privileged_future_blend = float(cell.get("oracle_splice_blend", 1.0))
+        policy.privileged_future_copy = bool(cell.get("oracle_splice_copy"))
     env = _episode_length_wrapper(vec_env)
     amp = torch.autocast(device_type=policy.config.device) if policy_cfg.use_amp else contextlib.nullcontext()
     t0, episodes = time.time(), []
@@ -465,6 +480,9 @@ def render_markdown(rows: list[dict]) -> str:
         if lead:
             label += f" (oracle lead {lead:g} s" + (f", full at >= {full:g} cm)" if full else ")")
             label += " spliced at AHEAD's selection" if r.get("oracle_splice") else ""
+            blend = r.get("oracle_splice_blend", 1.0)
+            label += f", {blend:g} of the way from the current tokens" if blend != 1.0 else ""
+            label += ", copied from the nearest current token" if r.get("oracle_splice_copy") else ""
         groups[(label, r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
     lines = [
         "| method | env | regime | speed [cm/s] | latency [ms] | n_action_steps | episodes | success [%] | ± over |",
@@ -533,6 +551,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="an AHEAD policy splices the oracle frame's tokens at its own selection (the real frame observed): "
         "the closed-loop ceiling of its splice",
+    )
+    parser.add_argument(
+        "--oracle-splice-blend",
+        type=float,
+        default=1.0,
+        help="with --oracle-splice: splice current + b (oracle - current) at the selection, b in [0, 1]: how "
+        "close to perfect a prediction must be for the VLA to act on it (default 1: the oracle's tokens)",
+    )
+    parser.add_argument(
+        "--oracle-splice-copy",
+        action="store_true",
+        help="with --oracle-splice: at each selected position the current frame's token nearest to the oracle's: "
+        "the ceiling of a prediction that only moves current tokens",
     )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")

@@ -294,6 +294,17 @@ def test_privileged_future_frames_replace_the_prediction_at_the_selection(backbo
         rest = torch.ones(196, dtype=torch.bool)
         rest[chosen] = False
         torch.testing.assert_close(spliced[b, rest], tokens[b, rest])
+    policy.privileged_future_blend = 0.25  # a quarter of the way from the current tokens, only at the selection
+    blended = policy.splice_privileged_future(tokens, prediction.selection, None)
+    torch.testing.assert_close(blended, tokens + 0.25 * (spliced - tokens))
+    policy.privileged_future_blend, policy.privileged_future_copy = 1.0, True  # the nearest current token instead
+    copied = policy.splice_privileged_future(tokens, prediction.selection, None)
+    for b in range(2):
+        chosen = index[b][keep[b]]
+        nearest = torch.cdist(future[b, chosen], tokens[b]).argmin(dim=-1)
+        torch.testing.assert_close(copied[b, chosen], tokens[b, nearest])
+        assert not torch.equal(copied[b, chosen], future[b, chosen])
+    policy.privileged_future_copy = False
     policy.privileged_future_frames = lambda: other[:1]
     with pytest.raises(AheadInputError, match="privileged future frames"):
         policy.splice_privileged_future(tokens, prediction.selection, None)

@@ -142,5 +142,18 @@ def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_polic
     assert "--oracle-splice" in capsys.readouterr().err
     spliced = ps.build_cells(ps.parse_args([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice"]))
     assert [ps.cell_key(c).split("|")[-1] for c in spliced] == ["oracle_splice"]
+    blended = ps.build_cells(
+        ps.parse_args([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice", "--oracle-splice-blend", "0.5"])
+    )
+    assert [ps.cell_key(c).split("|")[-1] for c in blended] == ["oracle_splice@blend=0.5"]
+    for bad in (["--oracle-splice", "--oracle-splice-blend", "1.5"], ["--oracle-splice-blend", "0.5"]):
+        assert ps.main([*argv, "--oracle-object-lead-s", "0.5", *bad, "--fresh"]) == 2
+        assert "--oracle-splice-blend" in capsys.readouterr().err
+    copied = ps.build_cells(
+        ps.parse_args([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice", "--oracle-splice-copy"])
+    )
+    assert [ps.cell_key(c).split("|")[-1] for c in copied] == ["oracle_splice@copy"]
+    assert ps.main([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice-copy", "--fresh"]) == 2
+    assert "--oracle-splice-copy" in capsys.readouterr().err
     with pytest.raises(ps.BenchmarkInputError, match="needs an AHEAD policy"):
         ps.run_chunk(spliced[0], 0, 1)

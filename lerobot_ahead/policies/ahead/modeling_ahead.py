@@ -110,6 +110,8 @@ class AheadPolicy(PreTrainedPolicy):
         # of every environment (B, 3, H, W) in [0, 1]; its tokens replace the prediction at the selection
         # (benchmarks/policy_success.py --oracle-splice: the closed-loop ceiling of the splice itself).
         self.privileged_future_frames: Callable[[], Tensor] | None = None
+        self.privileged_future_blend = 1.0  # the oracle splice's fraction of the way from the current tokens
+        self.privileged_future_copy = False  # the oracle splice copies the nearest current token instead
         self.reset()
 
     # ----- bookkeeping -----
@@ -360,7 +362,11 @@ class AheadPolicy(PreTrainedPolicy):
     # ----- inference -----
     def splice_privileged_future(self, tokens: Tensor, selection: SelectedTokens, hand: Tensor | None) -> Tensor:
         """The grid a perfect prediction of the selected tokens gives: the privileged future frame's tokens at
-        the selection, the current ones elsewhere and, with ``keep_hand_tokens_radius``, around the hand."""
+        the selection, the current ones elsewhere and, with ``keep_hand_tokens_radius``, around the hand.
+        ``privileged_future_blend`` b < 1 splices ``current + b (future - current)`` instead: how close to
+        perfect a prediction must come before the VLA acts on it; ``privileged_future_copy`` splices at each
+        selected position the current grid's token nearest (L2) to the future one there: the best a prediction
+        that only moves current tokens can do."""
         future = self.backbone.encode_patches(self.backbone.preprocess_images(self.privileged_future_frames()))
         if future.shape != tokens.shape:
             raise AheadInputError(
@@ -368,7 +374,12 @@ class AheadPolicy(PreTrainedPolicy):
             )
         index = selection.index
         keep = spliced_positions(selection.keep, index, hand)
-        return splice(tokens, future.gather(1, index[..., None].expand(-1, -1, future.shape[-1])), index, keep)
+        current = tokens.gather(1, index[..., None].expand(-1, -1, tokens.shape[-1]))
+        target = future.gather(1, index[..., None].expand(-1, -1, future.shape[-1]))
+        if self.privileged_future_copy:
+            nearest = torch.cdist(target, tokens).argmin(dim=-1)  # (B, S) the current token closest to each
+            target = tokens.gather(1, nearest[..., None].expand(-1, -1, tokens.shape[-1]))
+        return splice(tokens, current + self.privileged_future_blend * (target - current), index, keep)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict, **kwargs) -> Tensor:
