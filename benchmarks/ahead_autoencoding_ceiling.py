@@ -26,7 +26,6 @@ Output: a table on stdout and the JSON at ``--out`` (settings and the curve).
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 import time
 from pathlib import Path
@@ -39,7 +38,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ahead_prediction import BenchmarkInputError, episode_rows, load_dataset, load_policy, write_json
 
 DEFAULT_OUT = "docs/benchmarks/ahead_autoencoding_ceiling.json"
-log = logging.getLogger("ahead_autoencoding_ceiling")
 
 
 class PairSampler:
@@ -158,13 +156,13 @@ def run(args: argparse.Namespace) -> dict:
     pairs = sampler.draw(held_out, args.eval_pairs, rng)
     batches = [sampler.fetch(pairs[i : i + 64]) for i in range(0, len(pairs), 64)]
     curve = [{"step": 0, "seconds": 0.0, **held_out_error(model, batches, sampler.keys)}]
-    log.info("step 0: %s", curve[-1])
+    tqdm.write(progress_line(curve[-1]))
     start = time.time()
 
     def record(step: int, loss: float) -> None:
         row = {"step": step, "seconds": round(time.time() - start, 1), "train_loss": loss}
         curve.append({**row, **held_out_error(model, batches, sampler.keys)})
-        log.info("step %d: %s", step, curve[-1])
+        tqdm.write(progress_line(curve[-1]))
 
     train_autoencoder(model, sampler, training, args, rng, record)
     return {
@@ -191,6 +189,13 @@ def run(args: argparse.Namespace) -> dict:
         },
         "curve": curve,
     }
+
+
+def progress_line(row: dict) -> str:
+    return (
+        f"step {row['step']} ({row['seconds']:g} s): held-out autoencoding {row['autoencoding']:.4f}, "
+        f"persistence {row['persistence']:.4f}, ratio {row['ratio']:.3f}"
+    )
 
 
 def render_table(result: dict) -> str:
@@ -224,7 +229,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
     args = parse_args(argv)
     try:
         result = run(args)

@@ -756,6 +756,38 @@ def test_a_dataset_cached_with_another_cut_of_the_backbone_is_refused(backbone_p
                 check_training_dataset(config, meta, backbone)
 
 
+def test_a_dataset_whose_motion_another_estimator_made_is_refused(backbone_path, tmp_path):
+    """meta/motion_features.json (lerobot-ahead-enrich-motion; kept by the token cache, else read from the cache's
+    source) names the flow estimator: training with another --policy.motion_estimator is refused."""
+    import json
+    from types import SimpleNamespace
+
+    from lerobot_ahead.datasets.motion_features import MOTION_METADATA_FILE
+    from lerobot_ahead.datasets.token_cache import TOKEN_CACHE_INFO_FILE, TokenCacheInfo, backbone_fingerprint
+    from lerobot_ahead.policies.ahead.modeling_ahead import check_training_dataset, load_backbone
+
+    source, cached = tmp_path / "motion", tmp_path / "tokens"
+    (source / "meta").mkdir(parents=True)
+    (cached / "meta").mkdir(parents=True)
+    (source / MOTION_METADATA_FILE).write_text(json.dumps({"estimator": {"name": "farneback", "params": {}}}))
+    info = TokenCacheInfo(
+        OBS_VLA_TOKENS, "minivla", backbone_path, None, backbone_fingerprint(backbone_path), 14, 14, 16,
+        (224, 224), TOKEN_DIM, IMAGE, "local/motion", str(source),
+    )  # fmt: skip
+    (cached / TOKEN_CACHE_INFO_FILE).write_text(json.dumps(info.to_json()))
+    meta = SimpleNamespace(features=token_dataset_features(), root=cached, repo_id="local/tokens")
+    dis = ahead_config(backbone_path)  # the default estimator, dis
+    backbone = load_backbone(dis)
+    with pytest.raises(AheadInputError, match=r"'farneback' flow estimator.*--policy\.motion_estimator=farneback"):
+        check_training_dataset(dis, meta, backbone)  # found through the cache's source
+    check_training_dataset(ahead_config(backbone_path, motion_estimator="farneback"), meta, backbone)
+    (cached / MOTION_METADATA_FILE).write_text(json.dumps({"estimator": {"name": "dis", "params": {}}}))
+    check_training_dataset(dis, meta, backbone)  # the cache's own copy comes first
+    (cached / MOTION_METADATA_FILE).write_text("{}")
+    with pytest.raises(AheadInputError, match="does not name its estimator"):
+        check_training_dataset(dis, meta, backbone)
+
+
 def test_warp_proposal_hands_the_decoder_what_the_motion_carries_to_each_token_and_trains(backbone_path):
     """decoder_warp_proposal: the proposal at k is the current grid forward-splatted by the measured motion over
     k rollout steps (kinematic_warp.flow_shift) and each token's own displacement; the decoder reads it (another

@@ -98,6 +98,8 @@ def source(tmp_path_factory):
             dataset.add_frame({**frame, "task": f"task {episode}"})
         dataset.save_episode()
     dataset.finalize()
+    motion_metadata = {"estimator": {"name": "dis", "params": {"preset": "fast"}}}  # as enrich-motion writes it
+    (root / "meta" / "motion_features.json").write_text(json.dumps(motion_metadata))
     return root
 
 
@@ -174,6 +176,8 @@ def test_sidecar(source, checkpoint, cached):
     with pytest.raises(TokenCacheMismatchError, match=rf"fingerprint {digest}.*lerobot-ahead-cache-tokens"):
         info.check_fingerprint("0123456789abcdef")
     assert read_token_cache_info(source) is None
+    kept = cached / "meta" / "motion_features.json"  # which estimator made the motion: kept for training's check
+    assert kept.read_text() == (source / "meta" / "motion_features.json").read_text()
 
 
 def test_rerun_skips_other_backbone_refused_overwrite_rebuilds(source, checkpoint, cached, tmp_path):

@@ -30,6 +30,7 @@ import inspect
 import json
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,21 @@ def camera_name(video_key: str) -> str:
     if video_key.startswith(IMAGES_PREFIX):
         return video_key[len(IMAGES_PREFIX) :]
     return video_key.removeprefix("observation.")
+
+
+MOTION_METADATA_FILE = "meta/motion_features.json"  # written by lerobot-ahead-enrich-motion, kept by the token cache
+
+
+def motion_estimator_of(root: str | Path) -> str | None:
+    """The flow estimator that made the motion features of the dataset at ``root`` (``meta/motion_features.json``);
+    None when the dataset does not say (made before the file existed, or by another tool)."""
+    path = Path(root) / MOTION_METADATA_FILE
+    if not path.is_file():
+        return None
+    try:
+        return str(json.loads(path.read_text())["estimator"]["name"])
+    except (ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{path} does not name its estimator ({type(error).__name__}: {error})") from error
 
 
 def motion_keys(video_key: str) -> tuple[str, str]:

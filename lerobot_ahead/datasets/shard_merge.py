@@ -24,10 +24,10 @@ import pyarrow.parquet as pq
 from datatrove.pipeline.base import PipelineStep
 
 from lerobot_ahead.datasets.motion_errors import EpisodeDecodeError, OutputExistsError, ShardIncompleteError
-from lerobot_ahead.datasets.motion_features import motion_keys
+from lerobot_ahead.datasets.motion_features import MOTION_METADATA_FILE, motion_keys
 from lerobot_ahead.datasets.shard_plan import Plan, StagingLayout, write_json_atomic
 
-METADATA_FILE = "meta/motion_features.json"
+METADATA_FILE = MOTION_METADATA_FILE
 
 
 def collect_reports(layout: StagingLayout, plan: Plan) -> list[dict]:

@@ -53,6 +53,7 @@ import torch
 
 from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone
 from lerobot_ahead.datasets.motion_errors import MotionEnrichmentError
+from lerobot_ahead.datasets.motion_features import MOTION_METADATA_FILE
 
 OBS_VLA_TOKENS = "observation.vla_tokens"
 TOKEN_CACHE_INFO_FILE = "meta/lerobot_ahead_token_cache.json"
@@ -632,6 +633,9 @@ def cache_tokens(cfg: CacheTokensConfig, command: str | None = None) -> Path:
         }
         sidecar = dataclasses.replace(wanted, extra=extra)
         (staged / TOKEN_CACHE_INFO_FILE).write_text(json.dumps(sidecar.to_json(), indent=2) + "\n")
+        motion_metadata = Path(dataset.root) / MOTION_METADATA_FILE  # which estimator made the motion features
+        if motion_metadata.is_file():
+            shutil.copy2(motion_metadata, staged / MOTION_METADATA_FILE)
         final.parent.mkdir(parents=True, exist_ok=True)
         _replace_atomically(staged, final)
     finally:

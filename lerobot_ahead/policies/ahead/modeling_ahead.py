@@ -35,7 +35,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 from torch import Tensor
 
 from lerobot_ahead.backbones.interface import BackboneError, FrozenVLABackbone, InstructionEmbedding
-from lerobot_ahead.datasets.motion_features import motion_keys
+from lerobot_ahead.datasets.motion_features import motion_estimator_of, motion_keys
 from lerobot_ahead.datasets.sampling_weights import EpisodeWeights, resolve_weights_path
 from lerobot_ahead.datasets.token_cache import ADAPTERS as BACKBONE_LOADERS
 from lerobot_ahead.datasets.token_cache import OBS_VLA_TOKENS, backbone_fingerprint, read_token_cache_info
@@ -515,8 +515,21 @@ def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVL
             f"{backbone.grid.rows}x{backbone.grid.cols} (expects ({expected},)): recompute the motion features "
             f"with --patch_size={backbone.grid.patch_size} --image_size={backbone.grid.image_size[0]}"
         )
+    info = read_token_cache_info(dataset_meta.root) if OBS_VLA_TOKENS in features else None
+    try:
+        estimator = motion_estimator_of(dataset_meta.root)
+        if estimator is None and info is not None and info.source_root:  # a cache made before it kept the file
+            estimator = motion_estimator_of(info.source_root) if Path(info.source_root).is_dir() else None
+    except ValueError as error:
+        raise AheadInputError(f"{error}: recompute the motion features with lerobot-ahead-enrich-motion") from error
+    if estimator is not None and estimator != config.motion_estimator:
+        raise AheadInputError(
+            f"dataset {dataset_meta.repo_id}'s motion features were made by the {estimator!r} flow estimator, but "
+            f"--policy.motion_estimator={config.motion_estimator!r} is what the policy will see at inference: train "
+            f"with --policy.motion_estimator={estimator} (and its parameters), or recompute the features with "
+            f"lerobot-ahead-enrich-motion --estimator={config.motion_estimator}"
+        )
     if OBS_VLA_TOKENS in features:
-        info = read_token_cache_info(dataset_meta.root)
         expected_fingerprint = backbone_fingerprint(config.backbone_path, config.backbone_revision)
         if info is not None and info.fingerprint != expected_fingerprint:
             raise AheadInputError(
