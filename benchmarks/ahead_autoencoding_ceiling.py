@@ -103,6 +103,37 @@ def autoencoding_errors(model, batch: dict, keys: list[str]) -> tuple[torch.Tens
     return (decoded - target).pow(2).mean(-1), (current - target).pow(2).mean(-1), keep
 
 
+def reinitialized_world_model(policy, overrides: list[str]):
+    """The checkpoint's world model with a freshly initialized encoder and decoder built with ``overrides``
+    (``field=value`` of AheadConfig, e.g. ``latent_dim=1024``); saliency (the selection) and the rest loaded."""
+    import dataclasses
+
+    from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
+
+    config, fields = policy.config, {f.name: f for f in dataclasses.fields(policy.config)}
+    changes = {}
+    for item in overrides:
+        name, _, value = item.partition("=")
+        if name not in fields or not value:
+            raise BenchmarkInputError(f"--reinit {item}: give field=value with a field of the AHEAD config")
+        kind = type(getattr(config, name))
+        if kind is bool:
+            changes[name] = value.lower() in ("1", "true", "yes")
+        elif kind in (int, float, str):
+            changes[name] = kind(value)
+        else:
+            raise BenchmarkInputError(f"--reinit {item}: only int, float, bool and str fields can be set here")
+    old = policy.model
+    torch.manual_seed(0)
+    backbone = policy.backbone
+    instruction_dim = old.saliency.key_value.in_features
+    model = AheadWorldModel(
+        dataclasses.replace(config, **changes), backbone.token_dim, instruction_dim, old.grid, old.patch_size
+    )
+    model.saliency.load_state_dict(old.saliency.state_dict())
+    return model
+
+
 def train_autoencoder(model, sampler: PairSampler, episodes: list[int], args, rng, record=None) -> None:
     """``args.steps`` AdamW steps (``args.lr``, weight decay 1e-2, clip 1.0) of the encoder and decoder alone on
     the autoencoding error of pairs from ``episodes``; ``record(step, loss)`` every ``args.eval_every``."""
@@ -153,6 +184,8 @@ def run(args: argparse.Namespace) -> dict:
             f"training {len(training)}; lower --k-max or choose other --held-out episodes"
         )
     model = policy.model
+    if args.reinit:  # a fresh encoder and decoder of another size; the checkpoint's saliency keeps the selection
+        model = reinitialized_world_model(policy, args.reinit)
     pairs = sampler.draw(held_out, args.eval_pairs, rng)
     batches = [sampler.fetch(pairs[i : i + 64]) for i in range(0, len(pairs), 64)]
     curve = [{"step": 0, "seconds": 0.0, **held_out_error(model, batches, sampler.keys)}]
@@ -172,11 +205,12 @@ def run(args: argparse.Namespace) -> dict:
         "dataset": {"repo_id": args.repo_id, "root": args.root},
         "held_out_episodes": args.held_out,
         "training_episodes": len(training),
+        "reinit": args.reinit,
         "settings": {
             k: getattr(args, k) for k in ("steps", "batch_size", "lr", "eval_every", "eval_pairs", "k_max", "seed")
         },
         "config": {
-            k: getattr(policy.config, k)
+            k: getattr(model.config, k)
             for k in (
                 "backbone_adapter",
                 "latent_dim",
@@ -222,6 +256,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--eval-pairs", type=int, default=256)
     parser.add_argument("--k-max", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--reinit",
+        nargs="+",
+        default=None,
+        metavar="FIELD=VALUE",
+        help="train a fresh encoder and decoder of this size instead (e.g. latent_dim=1024 decoder_hidden=1024)",
+    )
     parser.add_argument("--out", default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)

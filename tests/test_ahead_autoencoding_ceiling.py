@@ -38,6 +38,11 @@ def test_ceiling_is_measured_trained_and_written(policy_path, dataset_root, tmp_
         assert r["tokens"] > 0 and r["persistence"] > 0
         assert abs(r["ratio"] - r["autoencoding"] / r["persistence"]) < 1e-9
     assert Path(policy_path, "model.safetensors").is_file()  # the checkpoint on disk is read, never written
+    wider = ["--reinit", "latent_dim=32", "decoder_hidden=48", "--steps", "2", "--eval-every", "2"]
+    assert aec.main([*argv, *wider]) == 0
+    result = json.loads(out.read_text())
+    assert result["reinit"] == ["latent_dim=32", "decoder_hidden=48"]
+    assert (result["config"]["latent_dim"], result["config"]["decoder_hidden"]) == (32, 48)
 
 
 def test_training_the_autoencoder_lowers_its_error_where_it_trains(policy_path, dataset_root):  # noqa: F811
@@ -68,6 +73,8 @@ def test_bad_inputs_name_the_flag(policy_path, dataset_root, tmp_path, capsys): 
     ]
     assert aec.main([*base, "--held-out", "1", "--k-max", "20"]) == 2
     assert "--k-max" in capsys.readouterr().err
+    assert aec.main([*base, "--held-out", "1", "--reinit", "no_such_field=3"]) == 2
+    assert "--reinit no_such_field=3" in capsys.readouterr().err
     assert aec.main([*base, "--held-out", "7"]) == 2
     assert "--episodes [7]" in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
