@@ -26,6 +26,7 @@ Output: a table on stdout and the JSON at ``--out`` (settings and the curve).
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -35,7 +36,14 @@ import torch
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ahead_prediction import BenchmarkInputError, episode_rows, load_dataset, load_policy, write_json
+from ahead_prediction import (
+    BenchmarkInputError,
+    add_policy_and_dataset_arguments,
+    episode_rows,
+    load_dataset,
+    load_policy,
+    write_json,
+)
 
 DEFAULT_OUT = "docs/benchmarks/ahead_autoencoding_ceiling.json"
 
@@ -170,6 +178,8 @@ def run(args: argparse.Namespace) -> dict:
 
     if args.steps < 0 or args.batch_size < 1 or args.eval_every < 1 or args.eval_pairs < 1 or args.k_max < 1:
         raise BenchmarkInputError("--steps >= 0, --batch-size, --eval-every, --eval-pairs and --k-max >= 1")
+    if args.save and Path(args.save).exists():
+        raise BenchmarkInputError(f"--save {args.save} exists: this tool never overwrites; give a new folder")
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed)
     policy = load_policy(args.policy_path, "cpu")
@@ -198,6 +208,10 @@ def run(args: argparse.Namespace) -> dict:
         tqdm.write(progress_line(curve[-1]))
 
     train_autoencoder(model, sampler, training, args, rng, record)
+    if args.save:  # the checkpoint with these encoder and decoder weights (its dynamics were trained on the old ones)
+        shutil.copytree(args.policy_path, args.save)
+        policy.model, policy.config = model, model.config
+        policy.save_pretrained(args.save)
     return {
         "benchmark": "ahead_autoencoding_ceiling",
         "command": "python benchmarks/ahead_autoencoding_ceiling.py " + " ".join(args.argv),
@@ -206,6 +220,7 @@ def run(args: argparse.Namespace) -> dict:
         "held_out_episodes": args.held_out,
         "training_episodes": len(training),
         "reinit": args.reinit,
+        "saved_to": args.save,
         "settings": {
             k: getattr(args, k) for k in ("steps", "batch_size", "lr", "eval_every", "eval_pairs", "k_max", "seed")
         },
@@ -245,9 +260,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--policy.path", "--policy-path", dest="policy_path", required=True)
-    parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
-    parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
+    add_policy_and_dataset_arguments(parser)
     parser.add_argument("--held-out", nargs="+", type=int, required=True, help="held-out episode indices")
     parser.add_argument("--steps", type=int, default=0, help="train the encoder and decoder this many steps (0: none)")
     parser.add_argument("--batch-size", type=int, default=32)
@@ -262,6 +275,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=None,
         metavar="FIELD=VALUE",
         help="train a fresh encoder and decoder of this size instead (e.g. latent_dim=1024 decoder_hidden=1024)",
+    )
+    parser.add_argument(
+        "--save", default=None, help="a new folder: the checkpoint with the trained encoder and decoder (a probe)"
     )
     parser.add_argument("--out", default=DEFAULT_OUT)
     args = parser.parse_args(argv)

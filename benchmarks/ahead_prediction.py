@@ -549,13 +549,18 @@ def plot(result: dict, path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- main
+def add_policy_and_dataset_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--policy.path``, ``--dataset.repo_id``, ``--dataset.root``: the checkpoint and its token-cached data."""
+    parser.add_argument("--policy.path", "--policy-path", dest="policy_path", required=True)
+    parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
+    parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--policy.path", "--policy-path", dest="policy_path", required=True)
-    parser.add_argument("--dataset.repo_id", "--dataset-repo-id", dest="repo_id", required=True)
-    parser.add_argument("--dataset.root", "--dataset-root", dest="root", default=None)
+    add_policy_and_dataset_arguments(parser)
     parser.add_argument("--episodes", nargs="+", type=int, required=True, help="held-out episode indices")
     parser.add_argument("--k-max", type=int, default=10)
     parser.add_argument("--frames-per-episode", type=int, default=0, help="0: every eligible frame")

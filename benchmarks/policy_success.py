@@ -96,6 +96,7 @@ def cell_key(cell: dict) -> str:
         + ("|oracle_splice" if cell.get("oracle_splice") else "")
         + ("" if cell.get("oracle_splice_blend", 1.0) == 1.0 else f"@blend={cell['oracle_splice_blend']:g}")
         + ("@copy" if cell.get("oracle_splice_copy") else "")
+        + ("@latent" if cell.get("oracle_splice_latent") else "")
     )
 
 
@@ -173,6 +174,8 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
         raise BenchmarkInputError("--oracle-splice-blend blends the oracle splice: give --oracle-splice too")
     if args.oracle_splice_copy and (not args.oracle_splice or args.oracle_splice_blend != 1.0):
         raise BenchmarkInputError("--oracle-splice-copy copies for the oracle splice: give --oracle-splice, no blend")
+    if args.oracle_splice_latent and (not args.oracle_splice or args.oracle_splice_copy):
+        raise BenchmarkInputError("--oracle-splice-latent decodes the oracle splice: give --oracle-splice, no copy")
     if args.oracle_lead_full_distance_cm and not any(args.oracle_object_lead_s):
         raise BenchmarkInputError("--oracle-lead-full-distance-cm scales a lead: give --oracle-object-lead-s > 0")
     if not args.speeds:
@@ -207,6 +210,7 @@ def build_cells(args: argparse.Namespace) -> list[dict]:
                         "oracle_splice": bool(args.oracle_splice),
                         "oracle_splice_blend": float(args.oracle_splice_blend),
                         "oracle_splice_copy": bool(args.oracle_splice_copy),
+                        "oracle_splice_latent": bool(args.oracle_splice_latent),
                         "episode_length": env_cfg.gym_kwargs["max_episode_steps"],
                         "episode_length_override": args.episode_length,
                         "episodes": args.episodes,
@@ -325,6 +329,7 @@ def run_chunk(cell: dict, start: int, stop: int) -> dict:
         policy.privileged_future_frames = oracle_frames if cell.get("oracle_splice") else None
         policy.privileged_future_blend = float(cell.get("oracle_splice_blend", 1.0))
         policy.privileged_future_copy = bool(cell.get("oracle_splice_copy"))
+        policy.privileged_future_latent = bool(cell.get("oracle_splice_latent"))
     env = _episode_length_wrapper(vec_env)
     amp = torch.autocast(device_type=policy.config.device) if policy_cfg.use_amp else contextlib.nullcontext()
     t0, episodes = time.time(), []
@@ -483,6 +488,7 @@ def render_markdown(rows: list[dict]) -> str:
             blend = r.get("oracle_splice_blend", 1.0)
             label += f", {blend:g} of the way from the current tokens" if blend != 1.0 else ""
             label += ", copied from the nearest current token" if r.get("oracle_splice_copy") else ""
+            label += ", decoded from its own latent" if r.get("oracle_splice_latent") else ""
         groups[(label, r["env"], r["regime"], r["speed_cm_s"], r["latency_ms"], r.get("n_action_steps"))].append(r)
     lines = [
         "| method | env | regime | speed [cm/s] | latency [ms] | n_action_steps | episodes | success [%] | ± over |",
@@ -564,6 +570,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         action="store_true",
         help="with --oracle-splice: at each selected position the current frame's token nearest to the oracle's: "
         "the ceiling of a prediction that only moves current tokens",
+    )
+    parser.add_argument(
+        "--oracle-splice-latent",
+        action="store_true",
+        help="with --oracle-splice: the world model's decoding of the oracle tokens' own latent at the policy's "
+        "horizon: the ceiling of any dynamics for its encoder and decoder",
     )
     parser.add_argument("--episode-length", type=int, default=None, help="control steps (default: the scene's)")
     parser.add_argument("--train-seed", type=int, default=None, help="training seed of this checkpoint")

@@ -304,7 +304,16 @@ def test_privileged_future_frames_replace_the_prediction_at_the_selection(backbo
         nearest = torch.cdist(future[b, chosen], tokens[b]).argmin(dim=-1)
         torch.testing.assert_close(copied[b, chosen], tokens[b, nearest])
         assert not torch.equal(copied[b, chosen], future[b, chosen])
-    policy.privileged_future_copy = False
+    policy.privileged_future_copy, policy.privileged_future_latent = False, True  # the oracle's own latent decoded
+    motion, horizon = (velocity, torch.zeros(2, 196, 2)), torch.full((2,), 3)
+    decoded = policy.splice_privileged_future(tokens, prediction.selection, None, motion, horizon)
+    reconstructed = policy.model.reconstruct_future(tokens, *motion, future, prediction.selection, horizon)
+    for b in range(2):
+        chosen = index[b][keep[b]]
+        torch.testing.assert_close(decoded[b, chosen], reconstructed[b][keep[b]])
+    with pytest.raises(ValueError, match="current motion and the horizon"):
+        policy.splice_privileged_future(tokens, prediction.selection, None)
+    policy.privileged_future_latent = False
     policy.privileged_future_frames = lambda: other[:1]
     with pytest.raises(AheadInputError, match="privileged future frames"):
         policy.splice_privileged_future(tokens, prediction.selection, None)

@@ -12,24 +12,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import ahead_autoencoding_ceiling as aec
 
 
+def cli(policy: str, root: Path, out: Path) -> list[str]:
+    return ["--policy.path", policy, "--dataset.repo_id", "local/tiny_tokens", "--dataset.root", str(root),
+            "--out", str(out)]  # fmt: skip
+
+
 def test_ceiling_is_measured_trained_and_written(policy_path, dataset_root, tmp_path):  # noqa: F811
     out = tmp_path / "ceiling.json"
-    argv = [
-        "--policy.path",
-        policy_path,
-        "--dataset.repo_id",
-        "local/tiny_tokens",
-        "--dataset.root",
-        str(dataset_root),
-        "--held-out",
-        "1",
-        "--k-max",
-        "4",
-        "--eval-pairs",
-        "16",
-        "--out",
-        str(out),
-    ]
+    argv = [*cli(policy_path, dataset_root, out), "--held-out", "1", "--k-max", "4", "--eval-pairs", "16"]
     assert aec.main([*argv, "--steps", "30", "--eval-every", "15", "--batch-size", "8", "--lr", "3e-3"]) == 0
     result = json.loads(out.read_text())
     curve = result["curve"]
@@ -38,11 +28,15 @@ def test_ceiling_is_measured_trained_and_written(policy_path, dataset_root, tmp_
         assert r["tokens"] > 0 and r["persistence"] > 0
         assert abs(r["ratio"] - r["autoencoding"] / r["persistence"]) < 1e-9
     assert Path(policy_path, "model.safetensors").is_file()  # the checkpoint on disk is read, never written
+    saved = tmp_path / "wider"
     wider = ["--reinit", "latent_dim=32", "decoder_hidden=48", "--steps", "2", "--eval-every", "2"]
-    assert aec.main([*argv, *wider]) == 0
+    assert aec.main([*argv, *wider, "--save", str(saved)]) == 0
     result = json.loads(out.read_text())
-    assert result["reinit"] == ["latent_dim=32", "decoder_hidden=48"]
+    assert result["reinit"] == ["latent_dim=32", "decoder_hidden=48"] and result["saved_to"] == str(saved)
     assert (result["config"]["latent_dim"], result["config"]["decoder_hidden"]) == (32, 48)
+    reloaded = aec.load_policy(str(saved), "cpu")  # a checkpoint with the trained encoder and decoder
+    assert (reloaded.config.latent_dim, reloaded.model.encoder.to_latent.out_features) == (32, 32)
+    assert aec.main([*argv, "--save", str(saved)]) == 2  # never overwritten
 
 
 def test_training_the_autoencoder_lowers_its_error_where_it_trains(policy_path, dataset_root):  # noqa: F811
@@ -61,16 +55,7 @@ def test_training_the_autoencoder_lowers_its_error_where_it_trains(policy_path, 
 
 
 def test_bad_inputs_name_the_flag(policy_path, dataset_root, tmp_path, capsys):  # noqa: F811
-    base = [
-        "--policy.path",
-        policy_path,
-        "--dataset.repo_id",
-        "local/tiny_tokens",
-        "--dataset.root",
-        str(dataset_root),
-        "--out",
-        str(tmp_path / "x.json"),
-    ]
+    base = cli(policy_path, dataset_root, tmp_path / "x.json")
     assert aec.main([*base, "--held-out", "1", "--k-max", "20"]) == 2
     assert "--k-max" in capsys.readouterr().err
     assert aec.main([*base, "--held-out", "1", "--reinit", "no_such_field=3"]) == 2

@@ -155,5 +155,11 @@ def test_oracle_lead_reaches_the_env_and_names_the_cell(tmp_path, tiny_act_polic
     assert [ps.cell_key(c).split("|")[-1] for c in copied] == ["oracle_splice@copy"]
     assert ps.main([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice-copy", "--fresh"]) == 2
     assert "--oracle-splice-copy" in capsys.readouterr().err
+    latent = ps.build_cells(
+        ps.parse_args([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice", "--oracle-splice-latent"])
+    )
+    assert [ps.cell_key(c).split("|")[-1] for c in latent] == ["oracle_splice@latent"]
+    assert ps.main([*argv, "--oracle-object-lead-s", "0.5", "--oracle-splice-latent", "--fresh"]) == 2
+    assert "--oracle-splice-latent" in capsys.readouterr().err
     with pytest.raises(ps.BenchmarkInputError, match="needs an AHEAD policy"):
         ps.run_chunk(spliced[0], 0, 1)

@@ -112,6 +112,7 @@ class AheadPolicy(PreTrainedPolicy):
         self.privileged_future_frames: Callable[[], Tensor] | None = None
         self.privileged_future_blend = 1.0  # the oracle splice's fraction of the way from the current tokens
         self.privileged_future_copy = False  # the oracle splice copies the nearest current token instead
+        self.privileged_future_latent = False  # the oracle splice decodes the oracle's own latent instead
         self.reset()
 
     # ----- bookkeeping -----
@@ -360,13 +361,22 @@ class AheadPolicy(PreTrainedPolicy):
         return self._aim_scale
 
     # ----- inference -----
-    def splice_privileged_future(self, tokens: Tensor, selection: SelectedTokens, hand: Tensor | None) -> Tensor:
+    def splice_privileged_future(
+        self,
+        tokens: Tensor,
+        selection: SelectedTokens,
+        hand: Tensor | None,
+        motion: tuple[Tensor, Tensor] | None = None,
+        horizon: Tensor | None = None,
+    ) -> Tensor:
         """The grid a perfect prediction of the selected tokens gives: the privileged future frame's tokens at
         the selection, the current ones elsewhere and, with ``keep_hand_tokens_radius``, around the hand.
         ``privileged_future_blend`` b < 1 splices ``current + b (future - current)`` instead: how close to
         perfect a prediction must come before the VLA acts on it; ``privileged_future_copy`` splices at each
         selected position the current grid's token nearest (L2) to the future one there: the best a prediction
-        that only moves current tokens can do."""
+        that only moves current tokens can do; ``privileged_future_latent`` splices the world model's decoding of
+        the future tokens' own latent at ``horizon`` (world_model.reconstruct_future, with ``motion`` = the current
+        velocity and acceleration): the best any dynamics can give this encoder and decoder."""
         future = self.backbone.encode_patches(self.backbone.preprocess_images(self.privileged_future_frames()))
         if future.shape != tokens.shape:
             raise AheadInputError(
@@ -376,6 +386,10 @@ class AheadPolicy(PreTrainedPolicy):
         keep = spliced_positions(selection.keep, index, hand)
         current = tokens.gather(1, index[..., None].expand(-1, -1, tokens.shape[-1]))
         target = future.gather(1, index[..., None].expand(-1, -1, future.shape[-1]))
+        if self.privileged_future_latent:
+            if motion is None or horizon is None:
+                raise ValueError("privileged_future_latent needs the current motion and the horizon")
+            target = self.model.reconstruct_future(tokens, *motion, future, selection, horizon)
         if self.privileged_future_copy:
             nearest = torch.cdist(target, tokens).argmin(dim=-1)  # (B, S) the current token closest to each
             target = tokens.gather(1, nearest[..., None].expand(-1, -1, tokens.shape[-1]))
@@ -403,7 +417,8 @@ class AheadPolicy(PreTrainedPolicy):
         )
         predicted, horizon = prediction.tokens, prediction.horizon
         if self.privileged_future_frames is not None:
-            predicted = self.splice_privileged_future(tokens, prediction.selection, hand)
+            motion = (velocity, acceleration)
+            predicted = self.splice_privileged_future(tokens, prediction.selection, hand, motion, horizon)
         elif cfg.predictor == "kinematic_warp":  # the diagnostic predictor (configuration_ahead.py)
             steps = cfg.fixed_horizon or cfg.k_max
             grid = self.backbone.grid

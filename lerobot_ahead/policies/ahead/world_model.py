@@ -284,6 +284,27 @@ class AheadWorldModel(nn.Module):
         return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
 
     @torch.no_grad()
+    def reconstruct_future(
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        future: Tensor,
+        selection: SelectedTokens,
+        horizon: Tensor,
+    ) -> Tensor:
+        """What :meth:`predict` would splice if its rollout ended exactly at the latent of the real future: the
+        selected tokens of ``future (B, N, d)`` encoded (with the current motion), decoded at ``horizon (B,)``
+        against the current ``tokens`` and aligned, ``(B, S, d)``. The ceiling of any dynamics for this encoder
+        and decoder (benchmarks/ahead_autoencoding_ceiling.py offline, ``policy_success.py --oracle-splice-latent``
+        in closed loop)."""
+        index, keep = selection.index, selection.keep
+        z_now = self.encoder(gather_tokens(self.enrich(tokens, velocity, acceleration), index), index, keep)
+        z_future = self.encoder(gather_tokens(self.enrich(future, velocity, acceleration), index), index, keep)
+        warp = self.warp_proposal(tokens, velocity, acceleration, horizon, index)
+        return self.alignment(self.decode_tokens(z_future, z_now, gather_tokens(tokens, index), index, warp))
+
+    @torch.no_grad()
     def decoded_rollout(
         self, tokens: Tensor, velocity: Tensor, acceleration: Tensor, instruction: InstructionEmbedding, horizon: int
     ) -> tuple[Tensor, SelectedTokens]:
