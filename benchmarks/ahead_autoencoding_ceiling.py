@@ -7,10 +7,11 @@
 
 Paper: Appendix A "Architecture Details" (Eqs. encoder and decoder: ``z = g_enc(v~^(S))`` one ``d_z`` vector
 per scene, ``g_dec`` back to the selected tokens). The world model's prediction is ``g_dec`` of a *predicted*
-latent; no dynamics can do better than ``g_dec`` of the encoder's latent of the *real* future selection, with
-the decoder reading what it reads at inference (the current tokens, and with ``decoder_warp_proposal`` the
-warp at that horizon; ``decoder_difference`` as configured). This benchmark measures that ceiling on held-out
-frames against persistence (the current tokens), and with ``--steps N`` trains the encoder and decoder alone on
+latent; no dynamics can do better than ``g_dec`` of the encoder's latent of the *real* future selection (encoded
+with the future frame's own motion features, as the training targets ``z*`` are), with the decoder reading what
+it reads at inference (the current tokens, and with ``decoder_warp_proposal`` the warp at that horizon;
+``decoder_difference`` as configured). This benchmark measures that ceiling on held-out frames against
+persistence (the current tokens), and with ``--steps N`` trains the encoder and decoder alone on
 that autoencoding error (AdamW, gradient clip 1.0; everything else frozen, the selection from the checkpoint's
 saliency) to see how far the architecture itself goes (the checkpoint on disk is not touched).
 
