@@ -101,15 +101,13 @@ def autoencoding_errors(model, batch: dict, keys: list[str]) -> tuple[torch.Tens
     now, future = batch["now"], batch["future"]
     tokens, velocity, acceleration = now[tokens_key], now[velocity_key], now[acceleration_key]
     with torch.no_grad():
-        enriched, _, selection = model.select(tokens, velocity, acceleration, batch["instruction"])
-    index, keep = selection.index, selection.keep
-    z_now = model.encoder(gather_tokens(enriched, index), index, keep)
-    enriched_future = model.enrich(future[tokens_key], future[velocity_key], future[acceleration_key])
-    z_future = model.encoder(gather_tokens(enriched_future, index), index, keep)
-    warp = model.warp_proposal(tokens, velocity, acceleration, batch["k"], index)
-    current, target = gather_tokens(tokens, index), gather_tokens(future[tokens_key], index)
-    decoded = model.decode_tokens(z_future, z_now, current, index, warp)
-    return (decoded - target).pow(2).mean(-1), (current - target).pow(2).mean(-1), keep
+        _, _, selection = model.select(tokens, velocity, acceleration, batch["instruction"])
+    future_motion = (future[velocity_key], future[acceleration_key])
+    decoded = model.decode_future_latent(
+        tokens, velocity, acceleration, future[tokens_key], future_motion, selection, batch["k"]
+    )
+    current, target = gather_tokens(tokens, selection.index), gather_tokens(future[tokens_key], selection.index)
+    return (decoded - target).pow(2).mean(-1), (current - target).pow(2).mean(-1), selection.keep
 
 
 def reinitialized_world_model(policy, overrides: list[str]):

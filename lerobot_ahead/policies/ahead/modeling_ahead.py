@@ -43,7 +43,7 @@ from lerobot_ahead.policies.ahead.configuration_ahead import AheadConfig
 from lerobot_ahead.policies.ahead.decoder import splice, spliced_positions
 from lerobot_ahead.policies.ahead.kinematic_warp import flow_shift
 from lerobot_ahead.policies.ahead.motion_buffer import BatchedMotionBuffer
-from lerobot_ahead.policies.ahead.saliency import SelectedTokens
+from lerobot_ahead.policies.ahead.saliency import SelectedTokens, gather_tokens
 from lerobot_ahead.policies.ahead.world_model import AheadWorldModel
 
 EPISODE_INDEX = "episode_index"  # kept in the batch by LeRobot (processor/converters.py _COMPLEMENTARY_KEYS)
@@ -384,15 +384,15 @@ class AheadPolicy(PreTrainedPolicy):
             )
         index = selection.index
         keep = spliced_positions(selection.keep, index, hand)
-        current = tokens.gather(1, index[..., None].expand(-1, -1, tokens.shape[-1]))
-        target = future.gather(1, index[..., None].expand(-1, -1, future.shape[-1]))
         if self.privileged_future_latent:
             if motion is None or horizon is None:
                 raise ValueError("privileged_future_latent needs the current motion and the horizon")
             target = self.model.reconstruct_future(tokens, *motion, future, selection, horizon)
+        else:
+            target = gather_tokens(future, index)
         if self.privileged_future_copy:
-            nearest = torch.cdist(target, tokens).argmin(dim=-1)  # (B, S) the current token closest to each
-            target = tokens.gather(1, nearest[..., None].expand(-1, -1, tokens.shape[-1]))
+            target = gather_tokens(tokens, torch.cdist(target, tokens).argmin(dim=-1))  # the nearest current token
+        current = gather_tokens(tokens, index)
         return splice(tokens, current + self.privileged_future_blend * (target - current), index, keep)
 
     @torch.no_grad()
@@ -534,7 +534,7 @@ def check_training_dataset(config: AheadConfig, dataset_meta, backbone: FrozenVL
     try:
         estimator = motion_estimator_of(dataset_meta.root)
         if estimator is None and info is not None and info.source_root:  # a cache made before it kept the file
-            estimator = motion_estimator_of(info.source_root) if Path(info.source_root).is_dir() else None
+            estimator = motion_estimator_of(info.source_root)
     except ValueError as error:
         raise AheadInputError(f"{error}: recompute the motion features with lerobot-ahead-enrich-motion") from error
     if estimator is not None and estimator != config.motion_estimator:

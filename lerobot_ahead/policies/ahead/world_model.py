@@ -283,6 +283,26 @@ class AheadWorldModel(nn.Module):
         spliced = spliced_positions(keep, index, keep_current)
         return Prediction(splice(tokens, predicted, index, spliced), horizon, uncertainty, selection, saliency)
 
+    def decode_future_latent(
+        self,
+        tokens: Tensor,
+        velocity: Tensor,
+        acceleration: Tensor,
+        future: Tensor,
+        future_motion: tuple[Tensor, Tensor],
+        selection: SelectedTokens,
+        horizon: Tensor,
+    ) -> Tensor:
+        """``g_dec`` of the encoder's latent of the real future: the selected tokens of ``future (B, N, d)``,
+        enriched with ``future_motion`` (velocity, acceleration), encoded and decoded at ``horizon (B,)`` against
+        the current ``tokens`` and their motion, ``(B, S, d)``, not aligned. The ceiling of any dynamics for this
+        encoder and decoder (benchmarks/ahead_autoencoding_ceiling.py, with gradients to train them alone)."""
+        index, keep = selection.index, selection.keep
+        z_now = self.encoder(gather_tokens(self.enrich(tokens, velocity, acceleration), index), index, keep)
+        z_future = self.encoder(gather_tokens(self.enrich(future, *future_motion), index), index, keep)
+        warp = self.warp_proposal(tokens, velocity, acceleration, horizon, index)
+        return self.decode_tokens(z_future, z_now, gather_tokens(tokens, index), index, warp)
+
     @torch.no_grad()
     def reconstruct_future(
         self,
@@ -293,16 +313,11 @@ class AheadWorldModel(nn.Module):
         selection: SelectedTokens,
         horizon: Tensor,
     ) -> Tensor:
-        """What :meth:`predict` would splice if its rollout ended exactly at the latent of the real future: the
-        selected tokens of ``future (B, N, d)`` encoded (with the current motion), decoded at ``horizon (B,)``
-        against the current ``tokens`` and aligned, ``(B, S, d)``. The ceiling of any dynamics for this encoder
-        and decoder (benchmarks/ahead_autoencoding_ceiling.py offline, ``policy_success.py --oracle-splice-latent``
-        in closed loop)."""
-        index, keep = selection.index, selection.keep
-        z_now = self.encoder(gather_tokens(self.enrich(tokens, velocity, acceleration), index), index, keep)
-        z_future = self.encoder(gather_tokens(self.enrich(future, velocity, acceleration), index), index, keep)
-        warp = self.warp_proposal(tokens, velocity, acceleration, horizon, index)
-        return self.alignment(self.decode_tokens(z_future, z_now, gather_tokens(tokens, index), index, warp))
+        """What :meth:`predict` would splice if its rollout ended exactly at the latent of the real future
+        (:meth:`decode_future_latent` with the current motion, which is all inference has, then aligned),
+        ``(B, S, d)``: ``policy_success.py --oracle-splice-latent``, the closed-loop ceiling of any dynamics."""
+        motion = (velocity, acceleration)
+        return self.alignment(self.decode_future_latent(tokens, *motion, future, motion, selection, horizon))
 
     @torch.no_grad()
     def decoded_rollout(
