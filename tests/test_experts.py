@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from lerobot_ahead.envs.configs import DynBeamEnvConfig
 from lerobot_ahead.experts.pick_expert import REACH_RADIUS_M, clamp_to_reach
@@ -117,3 +118,53 @@ def test_a_fast_ball_on_a_steep_incline_the_old_reach_model_called_late_is_stopp
     driver.close()
     assert slack > -0.07
     assert info["is_success"]
+
+
+def test_a_physics_copy_takes_the_envs_course_and_leaves_it_untouched():
+    """DynamicSceneEnv.physics_copy: stepping the copy does not move the env; the env then stepped with the same
+    actions ends where the copy did (ball, arm, time, success), and a copy refuses a reset."""
+    driver = _rolling_ball_driver(20.0, "accelerate")
+    observation, _ = driver.reset(500001)
+    env = driver.env
+    before = env.data.qpos.copy()
+    twin = env.physics_copy()
+    actions = [driver.act(observation)] * 20
+    for action in actions:
+        twin_observation, _, _, _, twin_info = twin.step(action)
+    assert set(twin_observation) == {"agent_pos"}  # renders nothing
+    np.testing.assert_array_equal(env.data.qpos, before)
+    assert env.data.time == 0.0
+    for action in actions:
+        observation, _, _, _, info = env.step(action)
+    np.testing.assert_array_equal(env.data.qpos, twin.data.qpos)
+    assert env.data.time == twin.data.time and info == twin_info
+    with pytest.raises(RuntimeError, match="cannot be reset"):
+        twin.reset(seed=1)
+    driver.close()
+
+
+def _run(driver: ExpertDriver, seed: int) -> bool:
+    observation, _ = driver.reset(seed)
+    done, info = False, {}
+    while not done:
+        observation, _, terminated, truncated, info = driver.step(driver.act(observation))
+        done = terminated or truncated
+    return bool(info["is_success"])
+
+
+def test_a_late_plan_whose_copied_ball_rolls_on_is_replaced_by_a_searched_one(monkeypatch: pytest.MonkeyPatch):
+    """Seed 500002, accelerating from 30 cm/s down a 12.8 degree incline: the least late blocking point is 0.1 s
+    late and its ball, in a physics copy and in the episode, rolls past the hand; the search finds a schedule
+    that stops the copied ball, and the episode's ball stops too. Without the search the episode fails."""
+    from lerobot_ahead.experts import ball_expert
+
+    driver = _rolling_ball_driver(30.0, "accelerate")
+    assert _run(driver, 500002)
+    expert = driver.expert
+    assert expert.plan_slack_s < 0 and expert.search_found
+    assert 0 < expert.search_rollouts <= ball_expert.SEARCH_ROLLOUTS
+    assert expert.schedule.switch_s > 0 and not np.array_equal(expert.schedule.aim, expert.schedule.block)
+    monkeypatch.setattr(ball_expert, "SEARCH_ROLLOUTS", 0)
+    assert not _run(driver, 500002)
+    assert not driver.expert.search_found and driver.expert.schedule.switch_s == 0.0
+    driver.close()

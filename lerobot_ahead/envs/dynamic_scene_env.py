@@ -22,6 +22,7 @@ reachable only through :meth:`DynamicSceneEnv.privileged_state` and
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -132,9 +133,12 @@ class DynamicSceneEnv(gym.Env):
         # (for AHEAD's privileged splice, --oracle-splice).
         self.oracle_frame_aside = False
         self.oracle_frame: np.ndarray | None = None
+        self._headless = False  # a physics_copy: observes agent_pos only, renders nothing
 
     # ----------------------------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
+        if self._headless:
+            raise RuntimeError("a physics_copy() shares its env's model and cannot be reset: reset the env itself")
         super().reset(seed=seed)
         rng = self.np_random
         mujoco.mj_resetData(self.model, self.data)
@@ -217,7 +221,27 @@ class DynamicSceneEnv(gym.Env):
         return observation, float(success), bool(success or failed), False, info
 
     # ------------------------------------------------------------------------------- observation
+    def physics_copy(self) -> DynamicSceneEnv:
+        """A copy of this env at its current state, for trying a plan before committing to it (privileged
+        experts only: benchmarks and data generation, never an evaluated policy).
+
+        It has its own MjData, controller, gripper, latency queue and success tracker, and shares the model
+        and the scene (so it must not be reset: a reset re-randomizes the shared model). It renders nothing:
+        its observations hold ``agent_pos`` only. Stepping it leaves this env untouched and, MuJoCo being
+        deterministic, takes the course this env takes under the same actions (``tests/test_experts.py``).
+        """
+        twin = copy.copy(self)
+        twin.data = copy.copy(self.data)  # mj_copyData: the whole state, warm start included
+        twin.controller = copy.deepcopy(self.controller)
+        twin.gripper = copy.deepcopy(self.gripper)
+        twin.latency_queue = copy.deepcopy(self.latency_queue)
+        twin.success_tracker = copy.deepcopy(self.success_tracker, {id(self.model): self.model})
+        twin._renderer, twin._frame, twin._headless, twin._want_flow = None, None, True, False
+        return twin
+
     def _observation(self) -> dict[str, Any]:
+        if self._headless:
+            return {"agent_pos": self._agent_pos()}
         self._frame = self._render_frame()
         return {"pixels": {"front": self._frame}, "agent_pos": self._agent_pos()}
 

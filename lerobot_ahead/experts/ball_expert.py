@@ -16,6 +16,13 @@ contact). The expert reads the ball's future from the motion law.
   point can be reached in time (a ball accelerating down a steep incline crosses the 1.2 m board in
   about a second), take the least late one. Then go straight there, fingertips just above the
   board, and wait for the ball.
+* A late plan is first tried in a :meth:`~DynamicSceneEnv.physics_copy` of the episode (its whole
+  physics, ball included). If the copied ball is not stopped, the expert searches: up to
+  SEARCH_ROLLOUTS random two-phase schedules (:class:`InterceptSchedule`: an aim point on the line
+  through a blocking point, to keep the hand at speed, then the blocking point itself, off the path by
+  up to 4 cm across and -5 to +15 cm along it, fingertips 1.5-5 cm above the board, the gripper open or
+  half closed), each played in its own copy, the first that stops the copied ball taken. Without one,
+  the least late plan stands. A plan and its search are done once, at reset (10 s at most).
 * Resting ball (speed 0, the static variant of the success check: after first contact the ball
   must stay below 5 cm/s for 0.5 s): centre the open hand over the ball, lower the open fingers
   (8 cm) around it (6.4 cm) and, slowly at the end, the palm onto its top. A touch from the side
@@ -27,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,6 +71,17 @@ SLOW_LAST_M = 0.015
 PALM_ABOVE_FINGERTIPS_M = 0.0434  # Franka Hand: palm face to the TCP between the fingertips
 PALM_PRESS_M = 0.006  # commanded; the arm stops a few mm above a low target
 NOISE_FADE_M = 0.05  # DART noise fades to 0 over 5 cm of the descent
+# The search for a late plan: how many schedules at most (each a physics copy played for up to
+# SEARCH_HORIZON_S, about 20 ms), drawn from a fixed seed, so an episode's plan is reproducible.
+SEARCH_ROLLOUTS = 500
+SEARCH_HORIZON_S = 2.0
+SEARCH_SEED = 0
+SEARCH_EARLIEST_S = 0.2  # blocking points at least this far ahead (the hand is still for the latency)
+SEARCH_ACROSS_M = 0.04
+SEARCH_ALONG_M = (-0.05, 0.15)
+SEARCH_FINGERTIPS_ABOVE_BOARD_M = (0.015, 0.05)
+SEARCH_AIM_BEYOND_M = 0.4
+SEARCH_FIRST_SWITCH_S = 0.15
 
 
 def min_reach_time_s(distance_m: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
@@ -98,26 +117,101 @@ def first_time_there(positions: np.ndarray, goal: np.ndarray, control_dt: float)
     return float(there[0] + 1) * control_dt if there.size else math.inf
 
 
+@dataclass(frozen=True)
+class InterceptSchedule:
+    """What the expert commands while the ball rolls: ``aim`` until episode time ``switch_s``, then ``block``;
+    the gripper at ``gripper`` throughout. The plain plan has ``aim == block`` (the blocking point, fingertips
+    just above the board, the gripper half closed)."""
+
+    aim: np.ndarray
+    block: np.ndarray
+    switch_s: float
+    gripper: float
+
+    def target_at(self, time_s: float) -> np.ndarray:
+        return self.aim if time_s < self.switch_s else self.block
+
+
+def stops_ball(env: DynamicSceneEnv, schedule: InterceptSchedule, yaw: float, horizon_s: float) -> bool:
+    """Whether ``schedule`` stops the ball in a physics copy of ``env`` played from now for ``horizon_s``."""
+    twin = env.physics_copy()
+    for _ in range(math.ceil(horizon_s / env.control_dt)):
+        target = schedule.target_at(float(twin.data.time))
+        _, _, terminated, truncated, info = twin.step(np.array([*target, yaw, schedule.gripper]))
+        if info["is_success"]:
+            return True
+        if terminated or truncated:
+            return False
+    return False
+
+
 class BallBlockExpert:
-    """Chooses a blocking point once per episode, then holds the fingers there (module docstring)."""
+    """Chooses a blocking plan once per episode, then follows it (module docstring)."""
 
     def __init__(self) -> None:
-        self.block_point: np.ndarray | None = None
+        self.schedule: InterceptSchedule | None = None
         # Slack of the chosen blocking point by the simulated reach [s]: negative when no point of the
-        # path can be reached before the ball (the plan is then the least late one).
+        # path can be reached before the ball (the plan is then the least late one, or a searched one).
         self.plan_slack_s = math.inf
+        # For a late plan: the schedules the search played (0 when the least late plan stops the ball in
+        # the physics copy) and whether one of them stopped the copied ball.
+        self.search_rollouts = 0
+        self.search_found = False
         self._yaw = 0.0
         self._static = False
         self._z_command = 0.0
+
+    @property
+    def block_point(self) -> np.ndarray | None:
+        """Where the hand finally blocks (TCP target), None before reset."""
+        return None if self.schedule is None else self.schedule.block
 
     def reset(self, env: DynamicSceneEnv) -> None:
         state = env.privileged_state()
         self._yaw = grasp_yaw(state.motion_direction)
         speed = float(np.linalg.norm(env.predict_object_position(state.time_s + 0.1) - state.object_position)) / 0.1
         self._static = speed < 1e-3
-        self.plan_slack_s = math.inf
+        self.plan_slack_s, self.search_rollouts, self.search_found = math.inf, 0, False
         self._z_command = float(state.object_position[2]) + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
-        self.block_point = state.object_position.copy() if self._static else self._plan(env, state)
+        if self._static:
+            point = state.object_position.copy()
+            self.schedule = InterceptSchedule(point, point, 0.0, 0.0)
+            return
+        goal = self._hand_goal(self._plan(env, state))
+        self.schedule = InterceptSchedule(goal, goal, 0.0, HALF_CLOSED)
+        if self.plan_slack_s < SAFETY_S and not stops_ball(env, self.schedule, self._yaw, SEARCH_HORIZON_S):
+            self._search(env, state)
+
+    def _search(self, env: DynamicSceneEnv, state: PrivilegedState) -> None:
+        """Random two-phase schedules in physics copies until one stops the ball (module docstring)."""
+        rng = np.random.default_rng(SEARCH_SEED)
+        scene = env.scene
+        board_end = BOARD_HALF_LENGTH_M * math.cos(scene.episode.slope_rad) - BOARD_END_MARGIN_M
+        along_dir = scene.motion_direction()
+        across_dir = np.array([-along_dir[1], along_dir[0], 0.0])
+        path = []
+        for dt in np.arange(SEARCH_EARLIEST_S, HORIZON_S, PLAN_STEP_S):
+            ball = env.predict_object_position(state.time_s + dt)
+            if float(np.dot(ball - scene.board_point(0.0), along_dir)) > board_end:
+                break
+            path.append((float(dt), ball))
+        if not path:
+            return
+        start = state.tcp_position
+        for k in range(SEARCH_ROLLOUTS):
+            dt, ball = path[int(rng.integers(len(path)))]
+            block = np.array([*ball[:2], self._board_z(ball) + rng.uniform(*SEARCH_FINGERTIPS_ABOVE_BOARD_M)])
+            offset = across_dir * rng.uniform(-SEARCH_ACROSS_M, SEARCH_ACROSS_M)
+            offset = offset + along_dir * rng.uniform(*SEARCH_ALONG_M)
+            block += offset
+            line = block - start
+            aim = block + line / max(float(np.linalg.norm(line)), 1e-9) * rng.uniform(0.0, SEARCH_AIM_BEYOND_M)
+            switch_s = state.time_s + rng.uniform(SEARCH_FIRST_SWITCH_S, dt + SEARCH_EARLIEST_S)
+            candidate = InterceptSchedule(aim, block, float(switch_s), float(rng.choice([0.0, HALF_CLOSED])))
+            if stops_ball(env, candidate, self._yaw, SEARCH_HORIZON_S):
+                self.schedule, self.search_rollouts, self.search_found = candidate, k + 1, True
+                return
+        self.search_rollouts = SEARCH_ROLLOUTS
 
     @staticmethod
     def _board_z(ball: np.ndarray) -> float:
@@ -181,12 +275,12 @@ class BallBlockExpert:
         return np.array([ball[0], ball[1], self._board_z(ball) + FINGERTIPS_ABOVE_BOARD_M])
 
     def act(self, env: DynamicSceneEnv) -> np.ndarray:
-        assert self.block_point is not None, "call reset(env) first"
+        assert self.schedule is not None, "call reset(env) first"
         state = env.privileged_state()
         if self._static:
             return self._act_static(env, state)
-        goal = self._hand_goal(self.block_point)
-        return self._command(goal[:2], float(goal[2]), HALF_CLOSED)
+        target = self.schedule.target_at(state.time_s)
+        return self._command(target[:2], float(target[2]), self.schedule.gripper)
 
     def _act_static(self, env: DynamicSceneEnv, state: PrivilegedState) -> np.ndarray:
         """Open hand centred over the ball, lowered until the palm rests on the ball's top."""
@@ -214,8 +308,8 @@ class BallBlockExpert:
         if self._static:
             floor = state.object_position[2] + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
         else:
-            assert self.block_point is not None, "call reset(env) first"
-            floor = self._board_z(self.block_point) + FINGERTIPS_ABOVE_BOARD_M
+            assert self.schedule is not None, "call reset(env) first"
+            floor = float(self.schedule.block[2])
         return float(np.clip((state.tcp_position[2] - floor) / NOISE_FADE_M, 0.0, 1.0))
 
     def _command(self, xy: np.ndarray, z: float, gripper: float) -> np.ndarray:
