@@ -64,16 +64,20 @@ def run_cell(
     noise = noise or NoiseSettings()
     cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
     driver = ExpertDriver(cfg)
-    start, successes, steps, late, late_successes, searched, found = time.perf_counter(), 0, 0, 0, 0, 0, 0
+    start, successes, steps, late, late_successes = time.perf_counter(), 0, 0, 0, 0
+    searched, found, unfound_rollouts, unfound_touches = 0, 0, 0, 0
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
         # The rolling-ball expert's plan is late when its simulated reach gets the hand to no point of
         # the ball's path before the ball (a steep incline at speed: the ball crosses the board in about
         # a second); the pick experts always have a reachable plan. (The JSON key keeps its old name.)
         is_late = bool(getattr(driver.expert, "plan_slack_s", math.inf) < 0.0)
-        # A late plan whose ball rolls on in a physics copy starts the expert's search (ball_expert.py).
+        # A plan whose ball rolls on in a physics copy starts the expert's search (ball_expert.py).
         searched += int(getattr(driver.expert, "search_rollouts", 0) > 0)
         found += int(getattr(driver.expert, "search_found", False))
+        if getattr(driver.expert, "search_rollouts", 0) > 0 and not driver.expert.search_found:
+            unfound_rollouts += driver.expert.search_rollouts  # schedules tried where none stopped the ball
+            unfound_touches += driver.expert.search_touches  # ... and under which the gripper touched it at all
         offsets = ExecutionNoise(noise, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
@@ -101,6 +105,8 @@ def run_cell(
         "late_successes": late_successes,
         "searched": searched,
         "search_found": found,
+        "search_unfound_rollouts": unfound_rollouts,
+        "search_unfound_touches": unfound_touches,
         "steps": steps,
         "wall_s": time.perf_counter() - start,
     }
@@ -118,7 +124,12 @@ def cell_text(row: dict) -> str:
         text += f"; late {late} ({row['late_successes']} stopped)"
         text += f"; on time {100 * rate:.0f} ± {spread:.1f} (n={on_time})"
     if row.get("searched", 0):
-        text += f"; searched {row['searched']} (found {row['search_found']})"
+        text += f"; searched {row['searched']} (found {row['search_found']}"
+        if "search_unfound_rollouts" in row and row["searched"] > row["search_found"]:
+            text += (
+                f"; a touch in {row['search_unfound_touches']} of the others' {row['search_unfound_rollouts']} tries"
+            )
+        text += ")"
     return text
 
 

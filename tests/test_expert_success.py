@@ -25,6 +25,8 @@ def test_cell_text_reports_late_plans_and_the_success_over_the_others():
     assert expert_success.cell_text(on_time_only) == "60 ± 4.9 (n=100)"
     searched = dict(row, searched=12, search_found=5)
     assert expert_success.cell_text(searched).endswith("; on time 80 ± 4.8 (n=70); searched 12 (found 5)")
+    searched = dict(searched, search_unfound_rollouts=3500, search_unfound_touches=2)
+    assert expert_success.cell_text(searched).endswith("searched 12 (found 5; a touch in 2 of the others' 3500 tries)")
 
 
 @pytest.mark.parametrize(
@@ -35,6 +37,7 @@ def test_run_cell_counts_successes_and_late_plans(env, regime, speed):
     json.dumps(row)  # the benchmark writes its rows to JSON after every cell
     assert row["episodes"] == 2 and 0 <= row["successes"] <= 2
     assert 0 <= row["late_successes"] <= row["late_by_reach_model"] <= 2
-    assert 0 <= row["search_found"] <= row["searched"] <= row["late_by_reach_model"]
+    assert 0 <= row["search_found"] <= row["searched"] <= 2
+    assert 0 <= row["search_unfound_touches"] <= row["search_unfound_rollouts"]
     if env == "dyn_beam":  # a pick expert always has a plan it can reach
         assert row["late_by_reach_model"] == 0

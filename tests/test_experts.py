@@ -167,4 +167,5 @@ def test_a_late_plan_whose_copied_ball_rolls_on_is_replaced_by_a_searched_one(mo
     monkeypatch.setattr(ball_expert, "SEARCH_ROLLOUTS", 0)
     assert not _run(driver, 500002)
     assert not driver.expert.search_found and driver.expert.schedule.switch_s == 0.0
+    assert driver.expert.search_touches == 0
     driver.close()

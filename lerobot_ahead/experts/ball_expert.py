@@ -16,13 +16,14 @@ contact). The expert reads the ball's future from the motion law.
   point can be reached in time (a ball accelerating down a steep incline crosses the 1.2 m board in
   about a second), take the least late one. Then go straight there, fingertips just above the
   board, and wait for the ball.
-* A late plan is first tried in a :meth:`~DynamicSceneEnv.physics_copy` of the episode (its whole
-  physics, ball included). If the copied ball is not stopped, the expert searches: up to
+* The plan is then tried in a :meth:`~DynamicSceneEnv.physics_copy` of the episode (its whole physics,
+  ball included; about 20 ms). If the copied ball is not stopped (mostly after a late plan, rarely after
+  an on-time one), the expert searches: up to
   SEARCH_ROLLOUTS random two-phase schedules (:class:`InterceptSchedule`: an aim point on the line
   through a blocking point, to keep the hand at speed, then the blocking point itself, off the path by
   up to 4 cm across and -5 to +15 cm along it, fingertips 1.5-5 cm above the board, the gripper open or
   half closed), each played in its own copy, the first that stops the copied ball taken. Without one,
-  the least late plan stands. A plan and its search are done once, at reset (10 s at most).
+  the plan stands. A plan and its search are done once, at reset (10 s at most).
 * Resting ball (speed 0, the static variant of the success check: after first contact the ball
   must stay below 5 cm/s for 0.5 s): centre the open hand over the ball, lower the open fingers
   (8 cm) around it (6.4 cm) and, slowly at the end, the palm onto its top. A touch from the side
@@ -71,7 +72,7 @@ SLOW_LAST_M = 0.015
 PALM_ABOVE_FINGERTIPS_M = 0.0434  # Franka Hand: palm face to the TCP between the fingertips
 PALM_PRESS_M = 0.006  # commanded; the arm stops a few mm above a low target
 NOISE_FADE_M = 0.05  # DART noise fades to 0 over 5 cm of the descent
-# The search for a late plan: how many schedules at most (each a physics copy played for up to
+# The search: how many schedules at most (each a physics copy played for up to
 # SEARCH_HORIZON_S, about 20 ms), drawn from a fixed seed, so an episode's plan is reproducible.
 SEARCH_ROLLOUTS = 500
 SEARCH_HORIZON_S = 2.0
@@ -132,17 +133,16 @@ class InterceptSchedule:
         return self.aim if time_s < self.switch_s else self.block
 
 
-def stops_ball(env: DynamicSceneEnv, schedule: InterceptSchedule, yaw: float, horizon_s: float) -> bool:
-    """Whether ``schedule`` stops the ball in a physics copy of ``env`` played from now for ``horizon_s``."""
+def play_in_copy(env: DynamicSceneEnv, schedule: InterceptSchedule, yaw: float, horizon_s: float) -> tuple[bool, bool]:
+    """Play ``schedule`` in a physics copy of ``env`` from now for ``horizon_s``: (the ball stopped, the gripper
+    touched it at all)."""
     twin = env.physics_copy()
     for _ in range(math.ceil(horizon_s / env.control_dt)):
         target = schedule.target_at(float(twin.data.time))
         _, _, terminated, truncated, info = twin.step(np.array([*target, yaw, schedule.gripper]))
-        if info["is_success"]:
-            return True
-        if terminated or truncated:
-            return False
-    return False
+        if info["is_success"] or terminated or truncated:
+            break
+    return bool(info["is_success"]), twin.success_tracker.contact_time_s is not None
 
 
 class BallBlockExpert:
@@ -153,10 +153,11 @@ class BallBlockExpert:
         # Slack of the chosen blocking point by the simulated reach [s]: negative when no point of the
         # path can be reached before the ball (the plan is then the least late one, or a searched one).
         self.plan_slack_s = math.inf
-        # For a late plan: the schedules the search played (0 when the least late plan stops the ball in
-        # the physics copy) and whether one of them stopped the copied ball.
+        # The schedules the search played (0 when the plan stops the ball in the physics copy), whether
+        # one of them stopped the copied ball, and under how many of the others the gripper touched it at all.
         self.search_rollouts = 0
         self.search_found = False
+        self.search_touches = 0
         self._yaw = 0.0
         self._static = False
         self._z_command = 0.0
@@ -171,7 +172,7 @@ class BallBlockExpert:
         self._yaw = grasp_yaw(state.motion_direction)
         speed = float(np.linalg.norm(env.predict_object_position(state.time_s + 0.1) - state.object_position)) / 0.1
         self._static = speed < 1e-3
-        self.plan_slack_s, self.search_rollouts, self.search_found = math.inf, 0, False
+        self.plan_slack_s, self.search_rollouts, self.search_found, self.search_touches = math.inf, 0, False, 0
         self._z_command = float(state.object_position[2]) + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
         if self._static:
             point = state.object_position.copy()
@@ -179,7 +180,7 @@ class BallBlockExpert:
             return
         goal = self._hand_goal(self._plan(env, state))
         self.schedule = InterceptSchedule(goal, goal, 0.0, HALF_CLOSED)
-        if self.plan_slack_s < SAFETY_S and not stops_ball(env, self.schedule, self._yaw, SEARCH_HORIZON_S):
+        if not play_in_copy(env, self.schedule, self._yaw, SEARCH_HORIZON_S)[0]:
             self._search(env, state)
 
     def _search(self, env: DynamicSceneEnv, state: PrivilegedState) -> None:
@@ -208,9 +209,11 @@ class BallBlockExpert:
             aim = block + line / max(float(np.linalg.norm(line)), 1e-9) * rng.uniform(0.0, SEARCH_AIM_BEYOND_M)
             switch_s = state.time_s + rng.uniform(SEARCH_FIRST_SWITCH_S, dt + SEARCH_EARLIEST_S)
             candidate = InterceptSchedule(aim, block, float(switch_s), float(rng.choice([0.0, HALF_CLOSED])))
-            if stops_ball(env, candidate, self._yaw, SEARCH_HORIZON_S):
+            stopped, touched = play_in_copy(env, candidate, self._yaw, SEARCH_HORIZON_S)
+            if stopped:
                 self.schedule, self.search_rollouts, self.search_found = candidate, k + 1, True
                 return
+            self.search_touches += int(touched)
         self.search_rollouts = SEARCH_ROLLOUTS
 
     @staticmethod
