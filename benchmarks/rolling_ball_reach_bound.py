@@ -22,6 +22,18 @@ episode is untouchable when no part of the Franka Hand (fingers fully open, palm
 the ball anywhere on its path in time, moving from rest in a straight line without having to brake. An
 untouchable episode is one no controller with those caps can save, so ``100 - untouchable`` % bounds any
 expert's success in the cell from above.
+
+The *joint* bound (``--joint-bound``, ``untouchable_by_joints``) asks what the Panda's joints allow instead of
+a straight line: at each point of the ball's path (every 1/30 s, the ball's radius grown by half a step of
+its travel), each arm joint anywhere within what its datasheet speed and acceleration limits
+(``PandaLimits.qd_max``, ``qdd_max``) let it cover from rest since the latency passed, and inside its
+position limits, the fingers at any opening; with ``--joint-bound-ee-caps`` the TCP also within what the
+env's end-effector caps let it travel from its start. The hand's real collision boxes are checked against
+the ball (MuJoCo's ``mj_geomDistance``), every joint moving at once, the hand at any orientation, torque
+limits, the board and the arm's own links ignored. An episode is untouchable when no configuration found
+puts any hand box on the ball before the board's end: a bounded-box minimisation of that distance
+(L-BFGS-B from the previous point's best, the start pose and ``--joint-starts`` random corners of the box)
+is numerical evidence, not a proof, that no motion within the Panda's joint limits can touch it.
 """
 
 from __future__ import annotations
@@ -111,6 +123,124 @@ def untouchable_by_hand(env, speed_max_m_s: float | None = None, accel_max_m_s2:
     return True
 
 
+def joint_reach_rad(elapsed_s: float, speed_max: np.ndarray, accel_max: np.ndarray) -> np.ndarray:
+    """How far each joint can get from rest in ``elapsed_s`` (bang-bang, arriving at any speed)."""
+    elapsed = max(elapsed_s, 0.0)
+    accelerating = elapsed <= speed_max / accel_max
+    return np.where(accelerating, 0.5 * accel_max * elapsed**2, speed_max * elapsed - speed_max**2 / (2 * accel_max))
+
+
+class HandBallDistance:
+    """Signed distance from the Franka Hand's collision boxes to the ball, as a function of the arm's seven joint
+    angles and the two finger positions, on a scratch MjData of the env's model (the env's own state untouched)."""
+
+    def __init__(self, env) -> None:
+        import mujoco
+
+        from lerobot_ahead.sim.panda import FINGER_BODIES, FINGER_JOINT_NAMES, HAND_BODY, JOINT_NAMES, TCP_SITE
+
+        self._mujoco, self.model = mujoco, env.model
+        self.data = mujoco.MjData(env.model)
+        self.data.qpos[:] = env.data.qpos
+        hand_bodies = {self.model.body(name).id for name in (HAND_BODY, *FINGER_BODIES)}
+        self.hand_geoms = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in hand_bodies]
+        self.ball_geom = self.model.geom("ball_geom").id
+        ball_joint = self.model.joint("ball_free")
+        self._ball_qpos = int(ball_joint.qposadr[0])
+        self._qpos = np.array([self.model.joint(n).qposadr[0] for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)])
+        self.lower = self.model.jnt_range[[self.model.joint(n).id for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)], 0]
+        self.upper = self.model.jnt_range[[self.model.joint(n).id for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)], 1]
+        self._tcp_site = self.model.site(TCP_SITE).id
+        self.tcp = np.zeros(3)
+        self.tilt_rad = 0.0
+
+    def place_ball(self, centre: np.ndarray) -> None:
+        self.data.qpos[self._ball_qpos : self._ball_qpos + 3] = centre
+
+    def __call__(self, q: np.ndarray, inflate_m: float = 0.0) -> float:
+        self.data.qpos[self._qpos] = q
+        self._mujoco.mj_kinematics(self.model, self.data)
+        self.tcp = self.data.site_xpos[self._tcp_site].copy()
+        down = -float(self.data.site_xmat[self._tcp_site][8])  # the TCP z axis against the world's -z
+        self.tilt_rad = math.acos(min(max(down, -1.0), 1.0))
+        return (
+            min(
+                self._mujoco.mj_geomDistance(self.model, self.data, self.ball_geom, g, 1.0, None)
+                for g in self.hand_geoms
+            )
+            - inflate_m
+        )
+
+
+def untouchable_by_joints(
+    env, starts: int = 8, ee_caps: bool = False, max_tilt_deg: float | None = None, seed: int = 0
+) -> bool:
+    """Whether no configuration within the Panda's joint limits (module docstring, the joint bound) puts a hand box
+    on the ball anywhere on its path before the board's end."""
+    from scipy.optimize import minimize
+
+    from lerobot_ahead.envs.scenes.rolling_ball import BOARD_HALF_LENGTH_M
+    from lerobot_ahead.sim.panda import FINGER_JOINT_NAMES, JOINT_NAMES
+
+    state, scene, limits = env.privileged_state(), env.scene, env.controller.limits
+    distance = HandBallDistance(env)
+    q_start = env.data.qpos[[env.model.joint(n).qposadr[0] for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)]].copy()
+    tcp_start = state.tcp_position
+    speed_max, accel_max = np.array(limits.qd_max), np.array(limits.qdd_max)
+    board_end = BOARD_HALF_LENGTH_M * math.cos(scene.episode.slope_rad)
+    rng = np.random.default_rng(seed)
+    step = 1.0 / 30.0
+    best = q_start.copy()
+    max_tilt = math.inf if max_tilt_deg is None else math.radians(max_tilt_deg)
+    for dt in np.arange(step, HORIZON_S, step):
+        ball = env.predict_object_position(state.time_s + dt)
+        if float(np.dot(ball - scene.board_point(0.0), scene.motion_direction())) > board_end:
+            return True
+        # Half a step of the ball's travel either side, and the joints' reach at the later end of it.
+        travel = float(np.linalg.norm(env.predict_object_position(state.time_s + dt + step / 2) - ball))
+        elapsed = dt + step / 2 - state.latency_s
+        if elapsed <= 0:
+            continue
+        reach = np.concatenate([joint_reach_rad(elapsed, speed_max, accel_max), [np.inf, np.inf]])
+        low, high = np.maximum(q_start - reach, distance.lower), np.minimum(q_start + reach, distance.upper)
+        bounds = list(zip(low, high, strict=True))
+        ee_reach = math.inf
+        if ee_caps:
+            ee_reach = min_time_inverse_m(elapsed, limits.ee_speed_max_m_s, limits.ee_accel_max_m_s2)
+        distance.place_ball(ball)
+
+        def violations(q: np.ndarray, travel: float = travel, ee_reach: float = ee_reach) -> tuple[float, float]:
+            """(gap to the ball, how far the TCP reach and the tilt are exceeded) at ``q``."""
+            gap = distance(q, travel)
+            excess = max(float(np.linalg.norm(distance.tcp - tcp_start)) - ee_reach, 0.0)
+            return gap, excess + max(distance.tilt_rad - max_tilt, 0.0)
+
+        def objective(q: np.ndarray, violations=violations) -> float:
+            gap, excess = violations(q)
+            return max(gap, -1e-3) + 10.0 * excess  # no credit for overlap beyond a touch
+
+        guesses = [np.clip(best, low, high), np.clip(q_start, low, high)]
+        guesses += [low + (high - low) * rng.integers(0, 2, len(low)) for _ in range(starts // 2)]
+        guesses += [rng.uniform(low, high) for _ in range(starts - starts // 2)]
+        best_gap = math.inf
+        for guess in guesses:
+            result = minimize(objective, guess, method="L-BFGS-B", bounds=bounds)
+            gap, excess = violations(result.x)
+            if gap <= 0.0 and excess <= 1e-6:
+                return False
+            if result.fun < best_gap:
+                best_gap, best = float(result.fun), result.x
+    return True
+
+
+def min_time_inverse_m(elapsed_s: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
+    """How far the TCP can get from rest in ``elapsed_s`` at the end-effector caps (the inverse of
+    :func:`min_time_to_pass_s`)."""
+    if elapsed_s <= speed_max_m_s / accel_max_m_s2:
+        return 0.5 * accel_max_m_s2 * elapsed_s**2
+    return speed_max_m_s * elapsed_s - speed_max_m_s**2 / (2.0 * accel_max_m_s2)
+
+
 def make_env(speed_cm_s: float, regime: str):
     """The rolling-ball gymnasium env of a cell (as the benchmark builds it) and its unwrapped env."""
     import gymnasium as gym
@@ -149,6 +279,23 @@ def count_untouchable_by_hand(
     return counts
 
 
+def count_untouchable_by_joints(
+    speed_cm_s: float, regime: str, episodes: int, starts: int, max_tilt_deg: float
+) -> tuple[int, list[int]]:
+    """Episodes of a rolling-ball cell the joint bound finds untouchable (within the env's end-effector caps, the
+    hand within ``max_tilt_deg`` of pointing down), and their seeds."""
+    from tqdm import tqdm
+
+    gym_env, env = make_env(speed_cm_s, regime)
+    seeds = []
+    for i in tqdm(range(episodes), desc=f"joint bound {speed_cm_s:g} cm/s", leave=False):
+        env.reset(seed=SEED_BASE + i)
+        if untouchable_by_joints(env, starts=starts, ee_caps=True, max_tilt_deg=max_tilt_deg):
+            seeds.append(SEED_BASE + i)
+    gym_env.close()
+    return len(seeds), seeds
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
@@ -162,8 +309,15 @@ def main() -> None:
         default=[1.0, 5.0, 1.7, 13.0],
         help="(m/s, m/s^2) pairs for the whole-hand bound: the env's default caps and the Panda datasheet's",
     )
+    parser.add_argument(
+        "--joint-bound", action="store_true", help="also the joint bound (seconds per episode; module docstring)"
+    )
+    parser.add_argument("--joint-starts", type=int, default=8, help="random starts per path point (joint bound)")
+    parser.add_argument("--joint-max-tilt-deg", type=float, default=5.0, help="the hand's tilt from down, at most")
     parser.add_argument("--out", type=Path, default=Path("docs/benchmarks/rolling_ball_reach_bound.json"))
     args = parser.parse_args()
+    if args.joint_starts < 0 or args.joint_max_tilt_deg < 0:
+        parser.error("--joint-starts and --joint-max-tilt-deg must be >= 0")
     if len(args.hand_caps) % 2:
         parser.error("--hand-caps takes (m/s, m/s^2) pairs: an even count of numbers")
     caps = list(zip(args.hand_caps[::2], args.hand_caps[1::2], strict=True))
@@ -176,17 +330,22 @@ def main() -> None:
         text += "  " + "  ".join(
             f"whole hand at {v:g} m/s, {a:g} m/s^2: {n}" for (v, a), n in zip(caps, by_hand, strict=True)
         )
+        row = {
+            "speed_cm_s": speed,
+            "unreachable_by_tolerance_m": {str(t): n for t, n in counts.items()},
+            "untouchable_by_hand": [
+                {"ee_speed_max_m_s": v, "ee_accel_max_m_s2": a, "episodes": n}
+                for (v, a), n in zip(caps, by_hand, strict=True)
+            ],
+        }
+        if args.joint_bound:
+            n, seeds = count_untouchable_by_joints(
+                speed, args.regime, args.episodes, args.joint_starts, args.joint_max_tilt_deg
+            )
+            text += f"  joints + end-effector caps + hand down: {n}"
+            row["untouchable_by_joints"] = {"episodes": n, "seeds": seeds}
         print(f"{speed:5g} cm/s  {text}", flush=True)
-        rows.append(
-            {
-                "speed_cm_s": speed,
-                "unreachable_by_tolerance_m": {str(t): n for t, n in counts.items()},
-                "untouchable_by_hand": [
-                    {"ee_speed_max_m_s": v, "ee_accel_max_m_s2": a, "episodes": n}
-                    for (v, a), n in zip(caps, by_hand, strict=True)
-                ],
-            }
-        )
+        rows.append(row)
     settings = {
         "episodes": args.episodes,
         "regime": args.regime,
@@ -194,6 +353,8 @@ def main() -> None:
         "hand_parts_m": [list(part) for part in HAND_PARTS_M],
         "seed_range": [SEED_BASE, SEED_BASE + args.episodes - 1],
     }
+    if args.joint_bound:
+        settings["joint_bound"] = {"starts": args.joint_starts, "max_tilt_deg": args.joint_max_tilt_deg}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"settings": settings, "results": rows}, indent=1))
     print(f"wrote {args.out}")

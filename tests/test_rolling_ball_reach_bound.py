@@ -47,3 +47,30 @@ def test_the_whole_hand_reaches_further_than_its_tcp():
     # every episode of a small cell is touchable by the whole hand whenever its TCP can touch the ball
     touch = bound.count_unreachable(30.0, "accelerate", 3, [0.0])[0.0]
     assert bound.count_untouchable_by_hand(30.0, "accelerate", 3, [(1.0, 5.0)]) <= [touch]
+
+
+def test_the_joint_bound_reaches_what_the_joints_cover_and_nothing_before_the_latency():
+    """joint_reach_rad is the bang-bang reach from rest; the hand-ball distance is MuJoCo's for the hand's boxes
+    (a ball 20 cm below the TCP is about 20 cm less its radius away, one pressed 1 cm into the palm between the open
+    fingers overlaps it); a resting ball in front of the hand is touchable within the joint limits, the same ball
+    with a latency longer than the bound's horizon is not."""
+    speed, accel = np.array([2.0, 1.0]), np.array([10.0, 10.0])
+    np.testing.assert_allclose(bound.joint_reach_rad(0.1, speed, accel), [0.05, 0.05])  # both still accelerating
+    np.testing.assert_allclose(bound.joint_reach_rad(1.0, speed, accel), [2.0 - 0.2, 1.0 - 0.05])
+    assert bound.joint_reach_rad(-1.0, speed, accel).tolist() == [0.0, 0.0]
+    assert math.isclose(bound.min_time_inverse_m(bound.min_time_to_pass_s(0.7, 1.0, 5.0), 1.0, 5.0), 0.7)
+
+    gym_env, env = bound.make_env(0.0, "constant")
+    env.reset(seed=500000)
+    distance = bound.HandBallDistance(env)
+    q = distance.data.qpos[distance._qpos].copy()
+    distance(q)
+    tcp = distance.tcp.copy()
+    distance.place_ball(tcp + np.array([0.0, 0.0, -0.2]))
+    assert math.isclose(distance(q), 0.2 - 0.032, abs_tol=4e-3)
+    distance.place_ball(tcp + np.array([0.0, 0.0, 0.0434 + 0.032 - 0.01]))  # palm face 4.34 cm above the TCP
+    assert distance(q) < 0.0 and distance.tilt_rad < math.radians(1)
+    assert not bound.untouchable_by_joints(env, starts=2, ee_caps=True, max_tilt_deg=5.0)
+    env.latency_queue.latency_s = bound.HORIZON_S + 1.0
+    assert bound.untouchable_by_joints(env, starts=2, ee_caps=True, max_tilt_deg=5.0)
+    gym_env.close()
