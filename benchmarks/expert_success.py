@@ -65,7 +65,7 @@ def run_cell(
     cfg = EnvConfig.get_choice_class(env_type)(speed_cm_s=speed, regime=regime)
     driver = ExpertDriver(cfg)
     start, successes, steps, late, late_successes = time.perf_counter(), 0, 0, 0, 0
-    searched, found, unfound_rollouts, unfound_touches = 0, 0, 0, 0
+    searched, found, unfound_rollouts, unfound_touches, unfound_gaps = 0, 0, 0, 0, []
     for i in range(episodes):
         observation, _ = driver.reset(SEED_BASE + i)
         # The rolling-ball expert's plan is late when its simulated reach gets the hand to no point of
@@ -78,6 +78,7 @@ def run_cell(
         if getattr(driver.expert, "search_rollouts", 0) > 0 and not driver.expert.search_found:
             unfound_rollouts += driver.expert.search_rollouts  # schedules tried where none stopped the ball
             unfound_touches += driver.expert.search_touches  # ... and under which the gripper touched it at all
+            unfound_gaps.append(driver.expert.search_min_gap_m)  # ... and the closest the hand came to it
         offsets = ExecutionNoise(noise, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
@@ -107,6 +108,7 @@ def run_cell(
         "search_found": found,
         "search_unfound_rollouts": unfound_rollouts,
         "search_unfound_touches": unfound_touches,
+        "search_unfound_min_gap_mm": [round(1000 * gap, 1) if math.isfinite(gap) else None for gap in unfound_gaps],
         "steps": steps,
         "wall_s": time.perf_counter() - start,
     }
@@ -126,9 +128,11 @@ def cell_text(row: dict) -> str:
     if row.get("searched", 0):
         text += f"; searched {row['searched']} (found {row['search_found']}"
         if "search_unfound_rollouts" in row and row["searched"] > row["search_found"]:
-            text += (
-                f"; a touch in {row['search_unfound_touches']} of the others' {row['search_unfound_rollouts']} tries"
-            )
+            touches, tries = row["search_unfound_touches"], row["search_unfound_rollouts"]
+            text += f"; a touch in {touches} of the others' {tries} tries"
+            gaps = [gap for gap in row.get("search_unfound_min_gap_mm", []) if gap is not None]
+            if gaps:
+                text += f", the hand {min(gaps):g}-{max(gaps):g} mm from the ball at closest"
         text += ")"
     return text
 

@@ -27,6 +27,8 @@ def test_cell_text_reports_late_plans_and_the_success_over_the_others():
     assert expert_success.cell_text(searched).endswith("; on time 80 ± 4.8 (n=70); searched 12 (found 5)")
     searched = dict(searched, search_unfound_rollouts=3500, search_unfound_touches=2)
     assert expert_success.cell_text(searched).endswith("searched 12 (found 5; a touch in 2 of the others' 3500 tries)")
+    searched = dict(searched, search_unfound_min_gap_mm=[3.5, 0.8, 12.0])
+    assert expert_success.cell_text(searched).endswith("tries, the hand 0.8-12 mm from the ball at closest)")
 
 
 @pytest.mark.parametrize(
@@ -39,5 +41,6 @@ def test_run_cell_counts_successes_and_late_plans(env, regime, speed):
     assert 0 <= row["late_successes"] <= row["late_by_reach_model"] <= 2
     assert 0 <= row["search_found"] <= row["searched"] <= 2
     assert 0 <= row["search_unfound_touches"] <= row["search_unfound_rollouts"]
+    assert len(row["search_unfound_min_gap_mm"]) == row["searched"] - row["search_found"]
     if env == "dyn_beam":  # a pick expert always has a plan it can reach
         assert row["late_by_reach_model"] == 0

@@ -155,7 +155,8 @@ def _run(driver: ExpertDriver, seed: int) -> bool:
 def test_a_late_plan_whose_copied_ball_rolls_on_is_replaced_by_a_searched_one(monkeypatch: pytest.MonkeyPatch):
     """Seed 500002, accelerating from 30 cm/s down a 12.8 degree incline: the least late blocking point is 0.1 s
     late and its ball, in a physics copy and in the episode, rolls past the hand; the search finds a schedule
-    that stops the copied ball, and the episode's ball stops too. Without the search the episode fails."""
+    that stops the copied ball, and the episode's ball stops too. Without the search (both stages) the episode
+    fails."""
     from lerobot_ahead.experts import ball_expert
 
     driver = _rolling_ball_driver(30.0, "accelerate")
@@ -165,7 +166,24 @@ def test_a_late_plan_whose_copied_ball_rolls_on_is_replaced_by_a_searched_one(mo
     assert 0 < expert.search_rollouts <= ball_expert.SEARCH_ROLLOUTS
     assert expert.schedule.switch_s > 0 and not np.array_equal(expert.schedule.aim, expert.schedule.block)
     monkeypatch.setattr(ball_expert, "SEARCH_ROLLOUTS", 0)
+    monkeypatch.setattr(ball_expert, "REFINE_ROUNDS", 0)
     assert not _run(driver, 500002)
     assert not driver.expert.search_found and driver.expert.schedule.switch_s == 0.0
     assert driver.expert.search_touches == 0
+    driver.close()
+
+
+def test_the_searchs_second_stage_steers_the_hand_onto_a_ball_the_random_schedules_miss(monkeypatch):
+    """Seed 500084, accelerating from 30 cm/s down a 13.8 degree incline: none of the 500 random schedules stops
+    the copied ball (here skipped); the cross-entropy search over knot schedules, scored by how close the hand
+    comes, finds one that overlaps and stops it within two rounds, and the episode follows it to a stopped ball."""
+    from lerobot_ahead.experts import ball_expert
+
+    monkeypatch.setattr(ball_expert, "SEARCH_ROLLOUTS", 0)
+    driver = _rolling_ball_driver(30.0, "accelerate")
+    assert _run(driver, 500084)
+    expert = driver.expert
+    assert isinstance(expert.schedule, ball_expert.KnotSchedule) and expert.search_found
+    assert expert.search_rollouts <= 2 * ball_expert.REFINE_POPULATION and expert.search_min_gap_m < 0.0
+    np.testing.assert_allclose(expert.schedule.target_at(expert.schedule.times[1]), expert.schedule.targets[1])
     driver.close()

@@ -22,8 +22,11 @@ contact). The expert reads the ball's future from the motion law.
   SEARCH_ROLLOUTS random two-phase schedules (:class:`InterceptSchedule`: an aim point on the line
   through a blocking point, to keep the hand at speed, then the blocking point itself, off the path by
   up to 4 cm across and -5 to +15 cm along it, fingertips 1.5-5 cm above the board, the gripper open or
-  half closed), each played in its own copy, the first that stops the copied ball taken. Without one,
-  the plan stands. A plan and its search are done once, at reset (10 s at most).
+  half closed), each played in its own copy, the first that stops the copied ball taken. Without one, a
+  second stage: the cross-entropy method over :class:`KnotSchedule` s (six TCP targets 0.2 s apart,
+  linearly interpolated, the gripper open), 16 rounds of 64, each scored by how close the hand comes to
+  the ball in its copy, the first that stops the ball taken. Without one either, the plan stands. A plan
+  and its search are done once, at reset (about 50 s at most).
 * Resting ball (speed 0, the static variant of the success check: after first contact the ball
   must stay below 5 cm/s for 0.5 s): centre the open hand over the ball, lower the open fingers
   (8 cm) around it (6.4 cm) and, slowly at the end, the palm onto its top. A touch from the side
@@ -37,12 +40,14 @@ import copy
 import math
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv, PrivilegedState
 from lerobot_ahead.envs.scenes.rolling_ball import BALL_RADIUS_M, BOARD_HALF_LENGTH_M
 from lerobot_ahead.experts.pick_expert import clamp_to_reach, grasp_yaw
 from lerobot_ahead.sim.latency import control_segments
+from lerobot_ahead.sim.panda import FINGER_BODIES, HAND_BODY
 
 # Fingertips above the board at the blocking point: below the ball's centre (3.2 cm), so it runs into
 # the fingers (measured, 40 episodes accelerating at 30 / 20 cm/s: 1.2 cm 33 / 35, 2 cm 34 / 37,
@@ -83,6 +88,16 @@ SEARCH_ALONG_M = (-0.05, 0.15)
 SEARCH_FINGERTIPS_ABOVE_BOARD_M = (0.015, 0.05)
 SEARCH_AIM_BEYOND_M = 0.4
 SEARCH_FIRST_SWITCH_S = 0.15
+# Its second stage, the cross-entropy method over knot schedules: KNOTS TCP targets KNOT_SPACING_S apart
+# (the gripper open), REFINE_POPULATION a round, the best REFINE_ELITE kept, REFINE_ROUNDS rounds, every
+# knot coordinate first spread by REFINE_SPREAD_M around the plan's blocking point, never below REFINE_SPREAD_FLOOR_M.
+KNOTS = 6
+KNOT_SPACING_S = 0.2
+REFINE_POPULATION = 64
+REFINE_ELITE = 8
+REFINE_ROUNDS = 16
+REFINE_SPREAD_M = 0.15
+REFINE_SPREAD_FLOOR_M = 0.01
 
 
 def min_reach_time_s(distance_m: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
@@ -133,23 +148,70 @@ class InterceptSchedule:
         return self.aim if time_s < self.switch_s else self.block
 
 
-def play_in_copy(env: DynamicSceneEnv, schedule: InterceptSchedule, yaw: float, horizon_s: float) -> tuple[bool, bool]:
-    """Play ``schedule`` in a physics copy of ``env`` from now for ``horizon_s``: (the ball stopped, the gripper
-    touched it at all)."""
+@dataclass(frozen=True)
+class KnotSchedule:
+    """TCP targets ``targets`` (k, 3) at episode times ``times`` (k,), linearly interpolated (held after the last);
+    the gripper at ``gripper`` throughout. The search's second stage (module docstring)."""
+
+    times: np.ndarray
+    targets: np.ndarray
+    gripper: float
+
+    @property
+    def block(self) -> np.ndarray:
+        return self.targets[-1]
+
+    def target_at(self, time_s: float) -> np.ndarray:
+        return np.array([np.interp(time_s, self.times, self.targets[:, axis]) for axis in range(3)])
+
+
+@dataclass(frozen=True)
+class CopyOutcome:
+    """How a schedule played in a physics copy ended: the ball stopped, the gripper touched it at all, and (when
+    measured) the smallest distance between the ball and the hand's collision geoms [m]."""
+
+    stopped: bool
+    touched: bool
+    min_gap_m: float = math.inf
+
+
+def play_in_copy(
+    env: DynamicSceneEnv,
+    schedule: InterceptSchedule | KnotSchedule,
+    yaw: float,
+    horizon_s: float,
+    measure_gap: bool = False,
+) -> CopyOutcome:
+    """Play ``schedule`` in a physics copy of ``env`` from now for ``horizon_s`` (or until the copy's episode ends)."""
     twin = env.physics_copy()
+    pairs = hand_ball_geoms(env) if measure_gap else []
+    gap = math.inf
     for _ in range(math.ceil(horizon_s / env.control_dt)):
         target = schedule.target_at(float(twin.data.time))
         _, _, terminated, truncated, info = twin.step(np.array([*target, yaw, schedule.gripper]))
+        for ball_geom, hand_geom in pairs:
+            gap = min(gap, mujoco.mj_geomDistance(env.model, twin.data, ball_geom, hand_geom, 1.0, None))
         if info["is_success"] or terminated or truncated:
             break
-    return bool(info["is_success"]), twin.success_tracker.contact_time_s is not None
+    return CopyOutcome(bool(info["is_success"]), twin.success_tracker.contact_time_s is not None, gap)
+
+
+def hand_ball_geoms(env: DynamicSceneEnv) -> list[tuple[int, int]]:
+    """(ball geom, hand geom) id pairs: the target body's geoms against the hand's and fingers' (the gripper
+    bodies of the success check)."""
+    model = env.model
+    hand = {model.body(name).id for name in (HAND_BODY, *FINGER_BODIES)}
+    ball = env.scene.target_body()
+    ball_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == ball]
+    hand_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in hand]
+    return [(b, h) for b in ball_geoms for h in hand_geoms]
 
 
 class BallBlockExpert:
     """Chooses a blocking plan once per episode, then follows it (module docstring)."""
 
     def __init__(self) -> None:
-        self.schedule: InterceptSchedule | None = None
+        self.schedule: InterceptSchedule | KnotSchedule | None = None
         # Slack of the chosen blocking point by the simulated reach [s]: negative when no point of the
         # path can be reached before the ball (the plan is then the least late one, or a searched one).
         self.plan_slack_s = math.inf
@@ -158,6 +220,8 @@ class BallBlockExpert:
         self.search_rollouts = 0
         self.search_found = False
         self.search_touches = 0
+        # The closest the hand came to the ball under the second stage's schedules [m] (inf if it did not run).
+        self.search_min_gap_m = math.inf
         self._yaw = 0.0
         self._static = False
         self._z_command = 0.0
@@ -173,6 +237,7 @@ class BallBlockExpert:
         speed = float(np.linalg.norm(env.predict_object_position(state.time_s + 0.1) - state.object_position)) / 0.1
         self._static = speed < 1e-3
         self.plan_slack_s, self.search_rollouts, self.search_found, self.search_touches = math.inf, 0, False, 0
+        self.search_min_gap_m = math.inf
         self._z_command = float(state.object_position[2]) + BALL_RADIUS_M + HOVER_ABOVE_BALL_TOP_M
         if self._static:
             point = state.object_position.copy()
@@ -180,11 +245,12 @@ class BallBlockExpert:
             return
         goal = self._hand_goal(self._plan(env, state))
         self.schedule = InterceptSchedule(goal, goal, 0.0, HALF_CLOSED)
-        if not play_in_copy(env, self.schedule, self._yaw, SEARCH_HORIZON_S)[0]:
-            self._search(env, state)
+        if not play_in_copy(env, self.schedule, self._yaw, SEARCH_HORIZON_S).stopped and not self._search(env, state):
+            self._refine(env, state)
 
-    def _search(self, env: DynamicSceneEnv, state: PrivilegedState) -> None:
-        """Random two-phase schedules in physics copies until one stops the ball (module docstring)."""
+    def _search(self, env: DynamicSceneEnv, state: PrivilegedState) -> bool:
+        """Random two-phase schedules in physics copies until one stops the ball (module docstring); whether one
+        did."""
         rng = np.random.default_rng(SEARCH_SEED)
         scene = env.scene
         board_end = BOARD_HALF_LENGTH_M * math.cos(scene.episode.slope_rad) - BOARD_END_MARGIN_M
@@ -197,7 +263,7 @@ class BallBlockExpert:
                 break
             path.append((float(dt), ball))
         if not path:
-            return
+            return False
         start = state.tcp_position
         for k in range(SEARCH_ROLLOUTS):
             dt, ball = path[int(rng.integers(len(path)))]
@@ -209,12 +275,37 @@ class BallBlockExpert:
             aim = block + line / max(float(np.linalg.norm(line)), 1e-9) * rng.uniform(0.0, SEARCH_AIM_BEYOND_M)
             switch_s = state.time_s + rng.uniform(SEARCH_FIRST_SWITCH_S, dt + SEARCH_EARLIEST_S)
             candidate = InterceptSchedule(aim, block, float(switch_s), float(rng.choice([0.0, HALF_CLOSED])))
-            stopped, touched = play_in_copy(env, candidate, self._yaw, SEARCH_HORIZON_S)
-            if stopped:
+            outcome = play_in_copy(env, candidate, self._yaw, SEARCH_HORIZON_S)
+            if outcome.stopped:
                 self.schedule, self.search_rollouts, self.search_found = candidate, k + 1, True
-                return
-            self.search_touches += int(touched)
+                return True
+            self.search_touches += int(outcome.touched)
         self.search_rollouts = SEARCH_ROLLOUTS
+        return False
+
+    def _refine(self, env: DynamicSceneEnv, state: PrivilegedState) -> bool:
+        """The cross-entropy method over knot schedules (module docstring), each candidate scored by the closest
+        the hand comes to the ball in its physics copy; the first that stops the copied ball is taken."""
+        rng = np.random.default_rng(SEARCH_SEED)
+        times = state.time_s + np.arange(KNOTS) * KNOT_SPACING_S
+        mean = np.tile(self.schedule.block, KNOTS)
+        spread = np.full(3 * KNOTS, REFINE_SPREAD_M)
+        for _ in range(REFINE_ROUNDS):
+            candidates = mean + spread * rng.normal(size=(REFINE_POPULATION, 3 * KNOTS))
+            gaps = []
+            for candidate in candidates:
+                schedule = KnotSchedule(times, candidate.reshape(KNOTS, 3), 0.0)
+                outcome = play_in_copy(env, schedule, self._yaw, SEARCH_HORIZON_S, measure_gap=True)
+                self.search_rollouts += 1
+                self.search_min_gap_m = min(self.search_min_gap_m, outcome.min_gap_m)
+                if outcome.stopped:
+                    self.schedule, self.search_found = schedule, True
+                    return True
+                self.search_touches += int(outcome.touched)
+                gaps.append(outcome.min_gap_m)
+            kept = candidates[np.argsort(gaps)[:REFINE_ELITE]]
+            mean, spread = kept.mean(axis=0), kept.std(axis=0) + REFINE_SPREAD_FLOOR_M
+        return False
 
     @staticmethod
     def _board_z(ball: np.ndarray) -> float:
