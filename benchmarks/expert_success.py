@@ -72,13 +72,15 @@ def run_cell(
         # the ball's path before the ball (a steep incline at speed: the ball crosses the board in about
         # a second); the pick experts always have a reachable plan. (The JSON key keeps its old name.)
         is_late = bool(getattr(driver.expert, "plan_slack_s", math.inf) < 0.0)
-        # A plan whose ball rolls on in a physics copy starts the expert's search (ball_expert.py).
-        searched += int(getattr(driver.expert, "search_rollouts", 0) > 0)
-        found += int(getattr(driver.expert, "search_found", False))
-        if getattr(driver.expert, "search_rollouts", 0) > 0 and not driver.expert.search_found:
-            unfound_rollouts += driver.expert.search_rollouts  # schedules tried where none stopped the ball
-            unfound_touches += driver.expert.search_touches  # ... and under which the gripper touched it at all
-            unfound_gaps.append(driver.expert.search_min_gap_m)  # ... and the closest the hand came to it
+        # A plan that fails in a physics copy of the episode starts a search: the ball expert's schedules, the pick
+        # expert's re-plans (ball_expert.py, pick_expert.py); "found" when one succeeds in its copy.
+        expert = driver.expert
+        searched += int(getattr(expert, "search_rollouts", 0) > 0 or getattr(expert, "variants_tried", 0) > 0)
+        found += int(getattr(expert, "search_found", False) or getattr(expert, "plan_variant", None) is not None)
+        if getattr(expert, "search_rollouts", 0) > 0 and not expert.search_found:
+            unfound_rollouts += expert.search_rollouts  # schedules tried where none stopped the ball
+            unfound_touches += expert.search_touches  # ... and under which the gripper touched it at all
+            unfound_gaps.append(expert.search_min_gap_m)  # ... and the closest the hand came to it
         offsets = ExecutionNoise(noise, driver.env.control_dt, SEED_BASE + i)
         done = False
         while not done:
@@ -127,7 +129,7 @@ def cell_text(row: dict) -> str:
         text += f"; on time {100 * rate:.0f} ± {spread:.1f} (n={on_time})"
     if row.get("searched", 0):
         text += f"; searched {row['searched']} (found {row['search_found']}"
-        if "search_unfound_rollouts" in row and row["searched"] > row["search_found"]:
+        if row.get("search_unfound_rollouts", 0) and row["searched"] > row["search_found"]:
             touches, tries = row["search_unfound_touches"], row["search_unfound_rollouts"]
             text += f"; a touch in {touches} of the others' {tries} tries"
             gaps = [gap for gap in row.get("search_unfound_min_gap_mm", []) if gap is not None]

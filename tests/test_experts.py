@@ -120,10 +120,13 @@ def test_a_fast_ball_on_a_steep_incline_the_old_reach_model_called_late_is_stopp
     assert info["is_success"]
 
 
-def test_a_physics_copy_takes_the_envs_course_and_leaves_it_untouched():
+@pytest.mark.parametrize(("env_type", "regime"), [("dyn_rolling_ball", "accelerate"), ("dyn_conveyor", "constant")])
+def test_a_physics_copy_takes_the_envs_course_and_leaves_it_untouched(env_type, regime):
     """DynamicSceneEnv.physics_copy: stepping the copy does not move the env; the env then stepped with the same
-    actions ends where the copy did (ball, arm, time, success), and a copy refuses a reset."""
-    driver = _rolling_ball_driver(20.0, "accelerate")
+    actions ends where the copy did (object, belt, arm, time, success), and a copy refuses a reset."""
+    from lerobot.envs.configs import EnvConfig
+
+    driver = ExpertDriver(EnvConfig.get_choice_class(env_type)(speed_cm_s=20.0, regime=regime))
     observation, _ = driver.reset(500001)
     env = driver.env
     before = env.data.qpos.copy()
@@ -186,4 +189,22 @@ def test_the_searchs_second_stage_steers_the_hand_onto_a_ball_the_random_schedul
     assert isinstance(expert.schedule, ball_expert.KnotSchedule) and expert.search_found
     assert expert.search_rollouts <= 2 * ball_expert.REFINE_POPULATION and expert.search_min_gap_m < 0.0
     np.testing.assert_allclose(expert.schedule.target_at(expert.schedule.times[1]), expert.schedule.targets[1])
+    driver.close()
+
+
+def test_a_conveyor_cup_the_first_plan_loses_is_held_with_a_hurried_re_plan(monkeypatch):
+    """Accelerating from 40 cm/s, seed 700000: the first plan meets the cup too near the belt's end and loses it in
+    the physics copy; the first of PLAN_VARIANTS (settling time 0) meets it earlier, holds it in its copy and in the
+    episode. Without the variants the episode fails."""
+    from lerobot.envs.configs import EnvConfig
+
+    from lerobot_ahead.experts import pick_expert
+
+    driver = ExpertDriver(EnvConfig.get_choice_class("dyn_conveyor")(speed_cm_s=40.0, regime="accelerate"))
+    assert _run(driver, 700000)
+    assert driver.expert.plan_variant == 0 and driver.expert.variants_tried == 1
+    assert driver.expert.settle_s == pick_expert.PLAN_VARIANTS[0][1]
+    monkeypatch.setattr(pick_expert, "PLAN_VARIANTS", ())
+    assert not _run(driver, 700000)
+    assert driver.expert.plan_variant is None and driver.expert.settle_s == pick_expert.SETTLE_S
     driver.close()

@@ -30,10 +30,17 @@ So the fingers close only once the hand rides along with the cup, centred on it:
 
 Targets are clamped to a reach box of the Panda (a cup still outside it is awaited at its edge).
 Fingers that close on nothing, or a dropped cup, send the expert back to ``approach``.
+
+A moving cup's plan is tried first (the expert itself, copied, driving a
+:meth:`~DynamicSceneEnv.physics_copy` of the episode to its end). If the copied cup is not held, the meeting point
+is planned again with each of PLAN_VARIANTS (the hand's planning speed and settling time: a more hurried hand
+meets a fast cup earlier on its path, before it nears the belt's end) until one holds it in its copy; without
+one, the first plan stands. A plan costs one such episode in a copy (about 0.5 s), a failing one up to six.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from enum import StrEnum
 
@@ -50,6 +57,10 @@ EXTRA_LEAD_S = 0.008  # measured: the hand trails a steadily tracked cup by this
 # time it needs to settle there; the merge (hand from rest to the cup's speed) lasts MERGE_S.
 PLANNING_SPEED_M_S = 0.75
 SETTLE_S = 0.2
+# (planning speed [m/s], settling time [s]) tried in turn when the first plan does not hold the copied cup. Chosen on
+# the conveyor accelerating from 40 cm/s, seeds 700000..700019 (not the benchmark's): of the 6 episodes the first
+# plan lost, (0.75, 0) held 3, (1.0, 0.1) and (1.2, 0) 2 each, (0.9, 0.2) and (0.6, 0.2) 1 each.
+PLAN_VARIANTS: tuple[tuple[float, float], ...] = ((0.75, 0.0), (1.0, 0.1), (1.2, 0.0), (0.9, 0.2), (0.6, 0.2))
 MERGE_S = 0.3
 CENTRING_GAIN_PER_S = 2.0  # integral gain on the hand-to-cup error; slow against the latency
 CENTRING_RANGE_M = 0.01  # integrate only this near the cup (no wind-up while catching up) ...
@@ -140,6 +151,11 @@ class PickExpert:
         self._ungrasped_since: float | None = None
         self._lift_xy = np.zeros(2)
         self._lift_speed = 0.0
+        self.planning_speed_m_s, self.settle_s = PLANNING_SPEED_M_S, SETTLE_S
+        # Which PLAN_VARIANTS entry the plan uses (None: the first plan) and how many were tried in copies.
+        self.plan_variant: int | None = None
+        self.variants_tried = 0
+        self._trying = False  # a copy of the expert playing a trial: it plans once and tries nothing
 
     # ------------------------------------------------------------------------------ planning
     def reset(self, env: DynamicSceneEnv) -> None:
@@ -147,7 +163,32 @@ class PickExpert:
         self._yaw = grasp_yaw(state.motion_direction)
         self._bias = np.zeros(2)
         self._set_phase(Phase.APPROACH, state.time_s)
+        self.planning_speed_m_s, self.settle_s = PLANNING_SPEED_M_S, SETTLE_S
+        self.plan_variant, self.variants_tried = None, 0
         self._plan_meeting(env, state)
+        if self._trying or self.meeting_point is None or self.holds_in_copy(env):
+            return
+        for index, (speed, settle) in enumerate(PLAN_VARIANTS):
+            self.planning_speed_m_s, self.settle_s = speed, settle
+            self._plan_meeting(env, state)
+            self.variants_tried += 1
+            if self.meeting_point is not None and self.holds_in_copy(env):
+                self.plan_variant = index
+                return
+        self.planning_speed_m_s, self.settle_s = PLANNING_SPEED_M_S, SETTLE_S
+        self._plan_meeting(env, state)
+
+    def holds_in_copy(self, env: DynamicSceneEnv) -> bool:
+        """Whether this expert, as planned now, succeeds in a physics copy of ``env`` played to the episode's end."""
+        twin, trial = env.physics_copy(), copy.deepcopy(self)
+        trial._trying = True
+        for _ in range(env.spec_scene.episode_length - round(float(env.data.time) / env.control_dt)):
+            _, _, terminated, _, info = twin.step(trial.act(twin))
+            if info["is_success"]:
+                return True
+            if terminated:
+                return False
+        return False
 
     def _set_phase(self, phase: Phase, now: float) -> None:
         self.phase, self._phase_start_s = phase, now
@@ -167,7 +208,7 @@ class PickExpert:
             if np.linalg.norm(clamp_to_reach(point[:2]) - point[:2]) > 1e-6:
                 continue  # out of reach
             reach = np.linalg.norm(np.array([*point[:2], hover]) - state.tcp_position)
-            if dt - MERGE_S / 2 >= state.latency_s + reach / PLANNING_SPEED_M_S + SETTLE_S:
+            if dt - MERGE_S / 2 >= state.latency_s + reach / self.planning_speed_m_s + self.settle_s:
                 self.meeting_point = point[:2]
                 self._merge_half_m = 0.5 * MERGE_S * self._cup_speed(env, state.time_s + dt)
                 return
