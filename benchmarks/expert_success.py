@@ -77,6 +77,8 @@ def run_cell(
         expert = driver.expert
         searched += int(getattr(expert, "search_rollouts", 0) > 0 or getattr(expert, "variants_tried", 0) > 0)
         found += int(getattr(expert, "search_found", False) or getattr(expert, "plan_variant", None) is not None)
+        if getattr(expert, "variants_tried", 0) > 0 and expert.plan_variant is None:
+            unfound_gaps.append(math.inf)  # a pick re-plan measures no distance
         if getattr(expert, "search_rollouts", 0) > 0 and not expert.search_found:
             unfound_rollouts += expert.search_rollouts  # schedules tried where none stopped the ball
             unfound_touches += expert.search_touches  # ... and under which the gripper touched it at all

@@ -124,7 +124,8 @@ def untouchable_by_hand(env, speed_max_m_s: float | None = None, accel_max_m_s2:
 
 
 def joint_reach_rad(elapsed_s: float, speed_max: np.ndarray, accel_max: np.ndarray) -> np.ndarray:
-    """How far each joint can get from rest in ``elapsed_s`` (bang-bang, arriving at any speed)."""
+    """How far each joint can get from rest in ``elapsed_s`` (bang-bang, arriving at any speed); the same for the
+    TCP at the end-effector caps (:func:`min_time_inverse_m`)."""
     elapsed = max(elapsed_s, 0.0)
     accelerating = elapsed <= speed_max / accel_max
     return np.where(accelerating, 0.5 * accel_max * elapsed**2, speed_max * elapsed - speed_max**2 / (2 * accel_max))
@@ -137,19 +138,18 @@ class HandBallDistance:
     def __init__(self, env) -> None:
         import mujoco
 
-        from lerobot_ahead.sim.panda import FINGER_BODIES, FINGER_JOINT_NAMES, HAND_BODY, JOINT_NAMES, TCP_SITE
+        from lerobot_ahead.experts.ball_expert import hand_ball_gap, hand_ball_geoms
+        from lerobot_ahead.sim.panda import FINGER_JOINT_NAMES, JOINT_NAMES, TCP_SITE
 
         self._mujoco, self.model = mujoco, env.model
         self.data = mujoco.MjData(env.model)
         self.data.qpos[:] = env.data.qpos
-        hand_bodies = {self.model.body(name).id for name in (HAND_BODY, *FINGER_BODIES)}
-        self.hand_geoms = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in hand_bodies]
-        self.ball_geom = self.model.geom("ball_geom").id
+        self.pairs, self._gap = hand_ball_geoms(env), hand_ball_gap
         ball_joint = self.model.joint("ball_free")
         self._ball_qpos = int(ball_joint.qposadr[0])
-        self._qpos = np.array([self.model.joint(n).qposadr[0] for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)])
-        self.lower = self.model.jnt_range[[self.model.joint(n).id for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)], 0]
-        self.upper = self.model.jnt_range[[self.model.joint(n).id for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)], 1]
+        joints = [self.model.joint(n) for n in (*JOINT_NAMES, *FINGER_JOINT_NAMES)]
+        self._qpos = np.array([joint.qposadr[0] for joint in joints])
+        self.lower, self.upper = self.model.jnt_range[[joint.id for joint in joints]].T
         self._tcp_site = self.model.site(TCP_SITE).id
         self.tcp = np.zeros(3)
         self.tilt_rad = 0.0
@@ -163,13 +163,7 @@ class HandBallDistance:
         self.tcp = self.data.site_xpos[self._tcp_site].copy()
         down = -float(self.data.site_xmat[self._tcp_site][8])  # the TCP z axis against the world's -z
         self.tilt_rad = math.acos(min(max(down, -1.0), 1.0))
-        return (
-            min(
-                self._mujoco.mj_geomDistance(self.model, self.data, self.ball_geom, g, 1.0, None)
-                for g in self.hand_geoms
-            )
-            - inflate_m
-        )
+        return self._gap(self.model, self.data, self.pairs) - inflate_m
 
 
 def untouchable_by_joints(
@@ -236,9 +230,7 @@ def untouchable_by_joints(
 def min_time_inverse_m(elapsed_s: float, speed_max_m_s: float, accel_max_m_s2: float) -> float:
     """How far the TCP can get from rest in ``elapsed_s`` at the end-effector caps (the inverse of
     :func:`min_time_to_pass_s`)."""
-    if elapsed_s <= speed_max_m_s / accel_max_m_s2:
-        return 0.5 * accel_max_m_s2 * elapsed_s**2
-    return speed_max_m_s * elapsed_s - speed_max_m_s**2 / (2.0 * accel_max_m_s2)
+    return float(joint_reach_rad(elapsed_s, np.float64(speed_max_m_s), np.float64(accel_max_m_s2)))
 
 
 def make_env(speed_cm_s: float, regime: str):

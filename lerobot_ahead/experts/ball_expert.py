@@ -189,8 +189,8 @@ def play_in_copy(
     for _ in range(math.ceil(horizon_s / env.control_dt)):
         target = schedule.target_at(float(twin.data.time))
         _, _, terminated, truncated, info = twin.step(np.array([*target, yaw, schedule.gripper]))
-        for ball_geom, hand_geom in pairs:
-            gap = min(gap, mujoco.mj_geomDistance(env.model, twin.data, ball_geom, hand_geom, 1.0, None))
+        if pairs:
+            gap = min(gap, hand_ball_gap(env.model, twin.data, pairs))
         if info["is_success"] or terminated or truncated:
             break
     return CopyOutcome(bool(info["is_success"]), twin.success_tracker.contact_time_s is not None, gap)
@@ -205,6 +205,11 @@ def hand_ball_geoms(env: DynamicSceneEnv) -> list[tuple[int, int]]:
     ball_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] == ball]
     hand_geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in hand]
     return [(b, h) for b in ball_geoms for h in hand_geoms]
+
+
+def hand_ball_gap(model: mujoco.MjModel, data: mujoco.MjData, pairs: list[tuple[int, int]]) -> float:
+    """The smallest signed distance [m] over ``pairs`` (:func:`hand_ball_geoms`) in ``data``; negative on overlap."""
+    return min(mujoco.mj_geomDistance(model, data, ball, hand, 1.0, None) for ball, hand in pairs)
 
 
 class BallBlockExpert:

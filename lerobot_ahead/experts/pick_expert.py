@@ -35,7 +35,8 @@ A moving cup's plan is tried first (the expert itself, copied, driving a
 :meth:`~DynamicSceneEnv.physics_copy` of the episode to its end). If the copied cup is not held, the meeting point
 is planned again with each of PLAN_VARIANTS (the hand's planning speed and settling time: a more hurried hand
 meets a fast cup earlier on its path, before it nears the belt's end) until one holds it in its copy; without
-one, the first plan stands. A plan costs one such episode in a copy (about 0.5 s), a failing one up to six.
+one, the first plan stands. A plan costs one such episode in a copy (0.13 s for a held cup at 20 cm/s), a
+failing one up to six.
 """
 
 from __future__ import annotations
