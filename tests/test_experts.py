@@ -208,3 +208,17 @@ def test_a_conveyor_cup_the_first_plan_loses_is_held_with_a_hurried_re_plan(monk
     assert not _run(driver, 700000)
     assert driver.expert.plan_variant is None and driver.expert.settle_s == pick_expert.SETTLE_S
     driver.close()
+
+
+def test_the_pick_trial_plays_to_the_configured_episode_length():
+    """`--env.episode_length` reaches the env the expert sees, and the pick expert's trial in a physics copy plays
+    to it: the same planned grasp holds its cup within the scene's 300 steps and cannot within 60 (the hold alone
+    takes 3 s = 90 steps)."""
+    from lerobot_ahead.envs.configs import DynConveyorEnvConfig
+
+    for episode_length, holds in ((None, True), (60, False)):
+        driver = ExpertDriver(DynConveyorEnvConfig(speed_cm_s=20.0, episode_length=episode_length))
+        driver.reset(500001)
+        assert driver.env.episode_length == (episode_length or 300) == driver.gym_env.spec.max_episode_steps
+        assert driver.expert.holds_in_copy(driver.env) is holds
+        driver.close()

@@ -119,6 +119,7 @@ class DynamicSceneEnvConfig(EnvConfig):
             "ground_truth_flow": self.ground_truth_flow,
             "initial_pose_jitter_rad": self.initial_pose_jitter_rad,
             "max_episode_steps": self.episode_length or spec.episode_length,
+            "episode_length": self.episode_length or spec.episode_length,
         }
 
 

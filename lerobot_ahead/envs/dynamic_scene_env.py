@@ -77,8 +77,12 @@ class DynamicSceneEnv(gym.Env):
         render_mode: str = "rgb_array",
         ground_truth_flow: bool = False,
         initial_pose_jitter_rad: float = 0.0,
+        episode_length: int | None = None,
     ) -> None:
         self.scene = scene
+        # The TimeLimit's step count (the gym registration's wrapper truncates; this copy is for the experts'
+        # trials in a physics copy, which play to the episode's end).
+        self.episode_length = episode_length or scene.spec.episode_length
         self.initial_pose_jitter_rad = initial_pose_jitter_rad
         self.spec_scene = scene.spec
         self.regime = Regime(regime)
