@@ -8,9 +8,9 @@ one of them touchable by some motion within the Panda's joint limits (docs/exper
 below 95%"). This script measures the gap between the two: the same expert (searches included), the same
 episodes, the same latency and servos, with the env's controller replaced by :class:`JointMotionController`,
 which moves the arm in joint space, each joint on its own time-optimal profile towards the inverse-kinematics
-solution of the commanded target (the way an industrial arm's joint move, "MoveJ", reaches a pose faster than
-its linear move). It is a measurement device, not an env option: every dataset and measured policy of this
-project uses the straight-line controller.
+solution of the commanded target (an industrial arm's joint move, "MoveJ", against its linear move; every joint
+at its full speed, none slowed to keep the hand on a line). It is a measurement device, not an env option: every
+dataset and measured policy of this project uses the straight-line controller.
 
     .venv/bin/python benchmarks/rolling_ball_joint_motion.py [--speed 30] [--regime accelerate] \\
         [--episodes 100] [--out docs/benchmarks/rolling_ball_joint_motion.json]
