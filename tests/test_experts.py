@@ -222,3 +222,11 @@ def test_the_pick_trial_plays_to_the_configured_episode_length():
         assert driver.env.episode_length == (episode_length or 300) == driver.gym_env.spec.max_episode_steps
         assert driver.expert.holds_in_copy(driver.env) is holds
         driver.close()
+
+
+def test_an_env_built_with_a_non_positive_episode_length_is_refused():
+    from lerobot_ahead.envs.dynamic_scene_env import DynamicSceneEnv
+    from lerobot_ahead.envs.scenes import SCENES
+
+    with pytest.raises(ValueError, match="episode_length=0 must be a positive"):
+        DynamicSceneEnv(SCENES["dyn_conveyor"](), episode_length=0)

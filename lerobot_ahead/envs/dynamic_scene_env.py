@@ -79,6 +79,8 @@ class DynamicSceneEnv(gym.Env):
         initial_pose_jitter_rad: float = 0.0,
         episode_length: int | None = None,
     ) -> None:
+        if episode_length is not None and episode_length <= 0:
+            raise ValueError(f"episode_length={episode_length} must be a positive number of control steps (or None)")
         self.scene = scene
         # The TimeLimit's step count (the gym registration's wrapper truncates; this copy is for the experts'
         # trials in a physics copy, which play to the episode's end).
