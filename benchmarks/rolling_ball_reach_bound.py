@@ -27,12 +27,13 @@ The *joint* bound (``--joint-bound``, ``untouchable_by_joints``) asks what the P
 a straight line: at each point of the ball's path (every 1/30 s, the ball's radius grown by half a step of
 its travel), each arm joint anywhere within what its datasheet speed and acceleration limits
 (``PandaLimits.qd_max``, ``qdd_max``) let it cover from rest since the latency passed, and inside its
-position limits, the fingers at any opening; with ``--joint-bound-ee-caps`` the TCP also within what the
-env's end-effector caps let it travel from its start. The hand's real collision boxes are checked against
-the ball (MuJoCo's ``mj_geomDistance``), every joint moving at once, the hand at any orientation, torque
-limits, the board and the arm's own links ignored. An episode is untouchable when no configuration found
+position limits, the fingers at any opening, the TCP within what the env's end-effector caps let it travel
+from its start, the hand within ``--joint-max-tilt-deg`` of pointing down. The hand's real collision boxes are
+checked against the ball (MuJoCo's ``mj_geomDistance``), every joint moving at once, torque limits, the board
+and the arm's own links ignored. An episode is untouchable when no configuration found
 puts any hand box on the ball before the board's end: a bounded-box minimisation of that distance
-(L-BFGS-B from the previous point's best, the start pose and ``--joint-starts`` random corners of the box)
+(L-BFGS-B from the previous point's best, the start pose and ``--joint-starts`` random corners and points of
+the box)
 is numerical evidence, not a proof, that no motion within the Panda's joint limits can touch it.
 """
 

@@ -109,7 +109,7 @@ class DynamicSceneEnvConfig(EnvConfig):
 
     @property
     def gym_kwargs(self) -> dict:
-        spec = self.scene_spec_for_type()
+        episode_length = self.episode_length or self.scene_spec_for_type().episode_length
         return {
             "speed_cm_s": self.speed_cm_s,
             "regime": self.regime,
@@ -118,8 +118,8 @@ class DynamicSceneEnvConfig(EnvConfig):
             "render_mode": self.render_mode,
             "ground_truth_flow": self.ground_truth_flow,
             "initial_pose_jitter_rad": self.initial_pose_jitter_rad,
-            "max_episode_steps": self.episode_length or spec.episode_length,
-            "episode_length": self.episode_length or spec.episode_length,
+            "max_episode_steps": episode_length,  # gym.make's TimeLimit
+            "episode_length": episode_length,  # the env's own copy, for the experts' trials
         }
 
 

@@ -83,7 +83,7 @@ class DynamicSceneEnv(gym.Env):
             raise ValueError(f"episode_length={episode_length} must be a positive number of control steps (or None)")
         self.scene = scene
         # The TimeLimit's step count (the gym registration's wrapper truncates; this copy is for the experts'
-        # trials in a physics copy, which play to the episode's end).
+        # trials in a physics copy, which play no further than the episode's end: steps_left).
         self.episode_length = episode_length or scene.spec.episode_length
         self.initial_pose_jitter_rad = initial_pose_jitter_rad
         self.spec_scene = scene.spec
@@ -225,6 +225,10 @@ class DynamicSceneEnv(gym.Env):
         observation = self._observation()
         info = {"is_success": bool(success)}
         return observation, float(success), bool(success or failed), False, info
+
+    def steps_left(self) -> int:
+        """Control steps before the episode's TimeLimit truncates it (``episode_length`` minus those taken)."""
+        return self.episode_length - round(float(self.data.time) / self.control_dt)
 
     # ------------------------------------------------------------------------------- observation
     def physics_copy(self) -> DynamicSceneEnv:

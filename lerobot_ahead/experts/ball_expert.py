@@ -185,8 +185,8 @@ def play_in_copy(
     """Play ``schedule`` in a physics copy of ``env`` from now for ``horizon_s`` (or until the copy's episode ends)."""
     twin = env.physics_copy()
     pairs = hand_ball_geoms(env) if measure_gap else []
-    gap = math.inf
-    for _ in range(math.ceil(horizon_s / env.control_dt)):
+    gap, info = math.inf, {"is_success": False}
+    for _ in range(min(math.ceil(horizon_s / env.control_dt), env.steps_left())):
         target = schedule.target_at(float(twin.data.time))
         _, _, terminated, truncated, info = twin.step(np.array([*target, yaw, schedule.gripper]))
         if pairs:

@@ -183,7 +183,7 @@ class PickExpert:
         """Whether this expert, as planned now, succeeds in a physics copy of ``env`` played to the episode's end."""
         twin, trial = env.physics_copy(), copy.deepcopy(self)
         trial._trying = True
-        for _ in range(env.episode_length - round(float(env.data.time) / env.control_dt)):
+        for _ in range(env.steps_left()):
             _, _, terminated, _, info = twin.step(trial.act(twin))
             if info["is_success"]:
                 return True
