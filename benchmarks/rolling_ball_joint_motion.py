@@ -45,21 +45,22 @@ IK_TOLERANCE_M = 2e-4
 class JointMotionController(EndEffectorController):
     """Joint-space execution of the same (x, y, z, yaw) targets: inverse kinematics of the target pose (hand
     pointing down, rotated by yaw; the posture task keeps the elbow near the ready pose, as in the env's
-    controller), then every joint towards its goal on its own profile: speed ``min(qd_max, sqrt(qdd_max d))``
-    (the braking curve with half the acceleration budget, like the env's Cartesian one), the change of speed
-    capped by ``qdd_max dt``. Nothing holds the hand down or on a line between targets."""
+    controller), then every joint towards its goal on its own profile: speed ``min(qd_max, sqrt(2 qdd_max d))``
+    (the full bang-bang braking curve; the env's Cartesian one keeps half its budget), the change of speed capped
+    by ``qdd_max dt``. Nothing holds the hand down or on a line between targets. Like the env's controller, a step
+    leaves the kinematics (:meth:`tcp_pose` without an argument) at the joint reference it started from, so the
+    expert's simulated reach reads both controllers alike."""
 
     def __init__(self) -> None:
         super().__init__()
         self._ik_configuration = mink.Configuration(self._model)
         self._ik_task = mink.FrameTask(TCP_SITE, "site", position_cost=1.0, orientation_cost=0.5)
         self._ik_limits = [mink.ConfigurationLimit(self._model)]
-        self._goal_key: tuple[float, ...] | None = None
-        self._q_goal = self.q_ref.copy()
 
-    def reset(self, q_arm: np.ndarray) -> None:
+    def reset(self, q_arm: np.ndarray) -> None:  # called by EndEffectorController.__init__ too
         super().reset(q_arm)
-        self._goal_key, self._q_goal = None, np.asarray(q_arm, float).copy()
+        self._goal_key: tuple[float, ...] | None = None
+        self._q_goal = np.asarray(q_arm, float).copy()
 
     def _goal(self, target_position: np.ndarray, target_yaw: float) -> np.ndarray:
         key = (*np.round(target_position, 5), round(target_yaw, 4))
@@ -89,7 +90,7 @@ class JointMotionController(EndEffectorController):
         return self._q_goal
 
     def step(self, target_position: np.ndarray, target_yaw: float, dt: float) -> np.ndarray:
-        position, rotation = self.tcp_pose(self.q_ref)
+        _, rotation = self.tcp_pose(self.q_ref)
         yaw = yaw_of_rotation(rotation)
         goal = self._goal(target_position, yaw + math.remainder(target_yaw - yaw, 2 * math.pi))
         error = goal - self.q_ref
@@ -98,8 +99,6 @@ class JointMotionController(EndEffectorController):
         desired = np.clip(self.gains.position_gain * error, -cap, cap)
         self.qd_ref = self.qd_ref + np.clip(desired - self.qd_ref, -qdd_max * dt, qdd_max * dt)
         self.q_ref = np.clip(self.q_ref + self.qd_ref * dt, np.array(self.limits.q_min), np.array(self.limits.q_max))
-        new_position, _ = self.tcp_pose(self.q_ref)
-        self.v_ee_ref = (new_position - position) / dt
         return self.q_ref
 
 

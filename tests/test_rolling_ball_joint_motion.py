@@ -24,11 +24,11 @@ def test_the_joint_motion_controller_reaches_the_pose_within_every_joints_limits
     for _ in range(60):
         controller.step(target, 0.5, dt)
         speeds.append(controller.qd_ref.copy())
-        path.append(controller.tcp_pose()[0])
+        path.append(controller.tcp_pose(controller.q_ref)[0])
     speeds = np.array(speeds)
     assert np.all(np.abs(speeds) <= qd_max + 1e-9)
     assert np.all(np.abs(np.diff(speeds, axis=0)) <= qdd_max * dt + 1e-9)
-    position, rotation = controller.tcp_pose()
+    position, rotation = controller.tcp_pose(controller.q_ref)
     assert np.linalg.norm(position - target) < 3e-3
     assert abs(yaw_of_rotation(rotation) - 0.5) < 0.01 and rotation[2, 2] < -0.999
     line = (target - start) / np.linalg.norm(target - start)
